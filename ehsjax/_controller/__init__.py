@@ -1,0 +1,8 @@
+from ._backstepping import Backstepping as Backstepping
+from ._base import AbstractController as AbstractController
+from ._pid import PID as PID
+from ._proposed import (
+    paper_bases as paper_bases,
+    paper_proposed as paper_proposed,
+    Proposed as Proposed,
+)

@@ -1,0 +1,137 @@
+"""Full-state, model-based command-filtered finite-time backstepping (BSC) of Section 5."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .._filter import command_filtered_backstepping
+from .._math import check_iota, parse_iota
+from .._validate import check_finite, check_positive
+from ._base import AbstractController
+
+
+def _vec(x, n, name):
+    a = jnp.asarray(x, dtype=jnp.float64)
+    if a.ndim == 0:
+        a = jnp.full((n,), a)
+    if a.shape != (n,):
+        raise ValueError(f"{name} must have {n} entries (one per step); got shape {a.shape}")
+    return a
+
+
+class Backstepping(AbstractController):
+    """The "ideal model-based BSC" benchmark of Section 5.
+
+    Information: the full physical state and the exact model (`f_k`, `g_k`, `d_k`
+    of (1) from `plant.true_terms`). The law is the recursion of `ehsjax._filter`
+    with drift `f_k + d_k`, finite-time terms `eta_k z_k^iota`, command filters (8)
+    and compensation (38) - the same structure as the proposed controller, so the
+    two differ only in what they know.
+
+    Deviation, stated: `u = N / g_n` with `g_n` floored at `g_floor` times its value
+    at nominal pressures (`plant.g3_nominal` for the EHS): the true `g3` reaches zero
+    when a chamber touches supply or tank pressure (it does in the first 20 ms from
+    the paper's initial state), and `u` would be unbounded there.
+
+    **Gains** (Section 5): `kappa = (500, 300, 1500)`, `eta = (2, 1, 1)`,
+    `iota = 3/5`, filter constants `tau = (1e-4, 1e-4)` (the paper's `varpi_{k,c}`).
+    """
+
+    name: ClassVar[str] = "bsc"
+    vector_gains: ClassVar[tuple[str, ...]] = ("kappa", "eta", "tau", "vlimit", "z_eps")
+    scalar_gains: ClassVar[tuple[str, ...]] = ("g_floor",)
+
+    kappa: Float[Array, " n"]
+    eta: Float[Array, " n"]
+    tau: Float[Array, " n_minus_1"]
+    vlimit: Float[Array, " n_minus_1"]
+    z_eps: Float[Array, " n"]
+    g_floor: Float[Array, ""]
+    iota_pq: tuple[int, int] = eqx.field(static=True)
+
+    def __init__(
+        self,
+        kappa=(500.0, 300.0, 1500.0),
+        eta=(2.0, 1.0, 1.0),
+        iota=(3, 5),
+        tau=1e-4,
+        vlimit=jnp.inf,
+        z_eps=1e-9,
+        g_floor=0.05,
+    ):
+        kappa = jnp.asarray(kappa, dtype=jnp.float64)
+        if kappa.ndim != 1 or kappa.shape[0] < 2:
+            raise ValueError(f"kappa must have one entry per step (n >= 2); got {kappa.shape}")
+        n = kappa.shape[0]
+        self.kappa = kappa
+        self.eta = _vec(eta, n, "eta")
+        self.tau = _vec(tau, n - 1, "tau (filter constants)")
+        self.vlimit = _vec(vlimit, n - 1, "vlimit")
+        self.z_eps = _vec(z_eps, n, "z_eps")
+        self.g_floor = jnp.asarray(g_floor, dtype=jnp.float64)
+        self.iota_pq = parse_iota(iota)
+
+    def __check_init__(self):
+        check_iota(*self.iota_pq)
+        check_finite("kappa", self.kappa)
+        check_positive("eta", self.eta, allow_zero=True)
+        check_positive("tau (command-filter constant)", self.tau)
+        check_positive("vlimit", self.vlimit, allow_inf=True)
+        check_positive("z_eps", self.z_eps)
+        check_positive("g_floor", self.g_floor)
+
+    @property
+    def order(self) -> int:
+        return int(self.kappa.shape[0])
+
+    @property
+    def iota(self) -> float:
+        p, q = self.iota_pq
+        return p / q
+
+    def init(self, plant, reference):
+        _check_order(self, plant)
+        n = self.order
+        return {"chi": jnp.zeros(n - 1), "zeta": jnp.zeros(n)}
+
+    def _law(self, t, x, state, plant, reference):
+        xs = plant.to_strict_feedback(x)
+        x1d, dx1d, _ = reference(t)
+        f, g, d = plant.true_terms(t, x, 1.0)
+        _, g_neg, _ = plant.true_terms(t, x, -1.0)
+        g_nom = _g_last_nominal(plant, xs)
+
+        def g_last(numer):
+            gn = jnp.where(numer >= 0, g[-1], g_neg[-1])
+            return jnp.maximum(gn, self.g_floor * g_nom)
+
+        return command_filtered_backstepping(
+            xs, x1d, dx1d, f + d, g, g_last, state["chi"], state["zeta"],
+            self.kappa, self.eta, self.iota, self.z_eps, self.tau, self.vlimit,
+        )
+
+    def __call__(self, t, x, state, plant, reference):
+        out = self._law(t, x, state, plant, reference)
+        return out.u, {"chi": out.chi_dot, "zeta": out.zeta_dot}
+
+    def diagnostics(self, t, x, state, plant, reference) -> dict:
+        out = self._law(t, x, state, plant, reference)
+        return {"u": out.u, "alpha": out.alpha, "s": out.s, "z": out.z}
+
+
+def _g_last_nominal(plant, xs):
+    if hasattr(plant, "g3_nominal"):
+        return plant.g3_nominal(xs[0])
+    return plant.known_g(xs[0], xs)[-1]
+
+
+def _check_order(controller, plant):
+    if controller.order != plant.order:
+        raise ValueError(
+            f"controller {controller.name!r} has order {controller.order} (length of kappa) "
+            f"but the plant has order {plant.order}"
+        )

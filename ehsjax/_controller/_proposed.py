@@ -1,0 +1,267 @@
+"""The paper's observer-based RBFNN finite-time output-feedback controller (Sections 3-4)."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import equinox as eqx
+import jax.numpy as jnp
+from jaxtyping import Array, Float
+
+from .._filter import command_filtered_backstepping
+from .._math import check_iota, parse_iota
+from .._observer import NDSOState, ndso_rhs, observer_gains, observer_matrix, phi_hat
+from .._rbf import GaussianRBF, positive_part
+from .._validate import check_finite, check_positive
+from ._backstepping import _check_order, _vec
+from ._base import AbstractController
+
+
+class Proposed(AbstractController):
+    """Observer-based norm-estimation RBFNN command-filtered finite-time backstepping.
+
+    Information: the output `y = x1`, the reference, and the `g_k` the plant
+    declares known (`plant.known_g`; for the EHS `g1 = 1`, `g2 = 1/m` and `g3` at
+    nominal pressures `P1 = P2 = (Ps + Pt)/2`, the mismatch going to the lumped
+    disturbance `phi_3`).
+
+    Internal states, for order n:
+
+    - NDSO (18), (21): `xhat` (n), `eps_hat` (n); `phi_hat = eps_hat + omega xhat` (22);
+    - norm estimates `theta_hat` (n), adaptive laws (42), (49), (57):
+      `theta_hat' = 0.5 gamma z phi^T phi - lambda theta_hat`;
+    - command filters (8): `chi` (n-1); compensation (38): `zeta` (n).
+
+    The law at each step is the recursion in `ehsjax._filter` with drift
+    `0.5 theta_hat_k phi_k^T phi_k + (l_k/sigma)(y - xhat_1) + phi_hat_k`.
+
+    Choices the paper leaves open, stated:
+
+    - (18), (21) are written with `theta*`; only `theta_hat` can be implemented.
+    - `theta_hat >= 0` (it estimates a squared norm; Fig. 7 shows it non-negative):
+      with `project_theta=True` the update is set to zero when `theta_hat <= 0` and
+      the update is negative. With `False`, the law is exactly as printed.
+    - A step with no unknown part (the EHS's step 1: `f1 = 0`, `g1 = 1`) is
+      configured with no basis (`bases[k] = None`, so `phi^T phi = 0`) and
+      `omega_k = 0` (so `phi_hat_k` stays at its initial value 0).
+    - Initial states: `xhat = (y(0), 0, ..., 0)`, `phi_hat = 0`, `chi = 0`,
+      `zeta = 0` (as (38) states), `theta_hat = theta0`.
+    - `vlimit`: magnitude limits on the virtual controls before the filters; `inf`
+      (the paper's design) by default. See `proposed_limited`.
+    """
+
+    name: ClassVar[str] = "proposed"
+    vector_gains: ClassVar[tuple[str, ...]] = (
+        "kappa", "eta", "gamma", "lam", "theta0", "omega", "l_coeff", "tau", "vlimit", "z_eps",
+    )
+    scalar_gains: ClassVar[tuple[str, ...]] = ("delta", "sigma")
+    gain_alias: ClassVar[dict[str, str]] = {"lam": "lambda"}
+
+    kappa: Float[Array, " n"]
+    eta: Float[Array, " n"]
+    gamma: Float[Array, " n"]
+    lam: Float[Array, " n"]
+    theta0: Float[Array, " n"]
+    omega: Float[Array, " n"]
+    l_coeff: Float[Array, " n"]
+    delta: Float[Array, ""]
+    sigma: Float[Array, ""]
+    tau: Float[Array, " n_minus_1"]
+    vlimit: Float[Array, " n_minus_1"]
+    z_eps: Float[Array, " n"]
+    bases: tuple[GaussianRBF | None, ...]
+    iota_pq: tuple[int, int] = eqx.field(static=True)
+    project_theta: bool = eqx.field(static=True)
+
+    def __init__(
+        self,
+        kappa,
+        eta,
+        gamma,
+        lam,
+        theta0,
+        omega,
+        l_coeff,
+        delta,
+        sigma,
+        bases,
+        iota=(3, 5),
+        tau=1e-4,
+        vlimit=jnp.inf,
+        z_eps=1e-9,
+        project_theta=True,
+    ):
+        kappa = jnp.asarray(kappa, dtype=jnp.float64)
+        if kappa.ndim != 1 or kappa.shape[0] < 2:
+            raise ValueError(f"kappa must have one entry per step (n >= 2); got {kappa.shape}")
+        n = kappa.shape[0]
+        self.kappa = kappa
+        self.eta = _vec(eta, n, "eta")
+        self.gamma = _vec(gamma, n, "gamma")
+        self.lam = _vec(lam, n, "lambda")
+        self.theta0 = _vec(theta0, n, "theta0")
+        self.omega = _vec(omega, n, "omega")
+        self.l_coeff = _vec(l_coeff, n, "l_coeff (observer gain coefficients)")
+        self.delta = jnp.asarray(delta, dtype=jnp.float64)
+        self.sigma = jnp.asarray(sigma, dtype=jnp.float64)
+        self.tau = _vec(tau, n - 1, "tau (filter constants)")
+        self.vlimit = _vec(vlimit, n - 1, "vlimit")
+        self.z_eps = _vec(z_eps, n, "z_eps")
+        bases = tuple(bases)
+        if len(bases) != n:
+            raise ValueError(f"need one basis (or None) per step: {n}; got {len(bases)}")
+        self.bases = bases
+        self.iota_pq = parse_iota(iota)
+        self.project_theta = bool(project_theta)
+
+    def __check_init__(self):
+        n = self.order
+        check_iota(*self.iota_pq)
+        check_finite("kappa", self.kappa)
+        check_positive("eta", self.eta, allow_zero=True)
+        check_positive("gamma (learning rate)", self.gamma, allow_zero=True)
+        check_positive("lambda (leakage)", self.lam, allow_zero=True)
+        check_positive("theta0 (initial norm estimate)", self.theta0, allow_zero=True)
+        check_positive("omega (disturbance observer gain)", self.omega, allow_zero=True)
+        check_positive("l_coeff (observer gain coefficients)", self.l_coeff)
+        check_positive("delta (observer bandwidth)", self.delta)
+        check_positive("sigma", self.sigma)
+        check_positive("tau (command-filter constant)", self.tau)
+        check_positive("vlimit", self.vlimit, allow_inf=True)
+        check_positive("z_eps", self.z_eps)
+        for k, b in enumerate(self.bases):
+            if b is not None and max(b.inputs) >= n:
+                raise ValueError(
+                    f"basis of step {k + 1} reads input index {max(b.inputs)} but the order is {n}"
+                )
+        _check_hurwitz(self)
+
+    @property
+    def order(self) -> int:
+        return int(self.kappa.shape[0])
+
+    @property
+    def iota(self) -> float:
+        p, q = self.iota_pq
+        return p / q
+
+    def observer_gains(self):
+        """`l_k(delta) / sigma`."""
+        return observer_gains(self.l_coeff, self.delta, self.sigma)
+
+    def init(self, plant, reference):
+        _check_order(self, plant)
+        n = self.order
+        y0 = plant.to_strict_feedback(plant.initial_state())[0]
+        xhat = jnp.zeros(n).at[0].set(y0)
+        return {
+            "ndso": NDSOState(xhat, -self.omega * xhat),
+            "theta": self.theta0,
+            "chi": jnp.zeros(n - 1),
+            "zeta": jnp.zeros(n),
+        }
+
+    def _phi_sq(self, v):
+        return jnp.stack(
+            [jnp.zeros(()) if b is None else b.phi_sq(v) for b in self.bases]
+        )
+
+    def _law(self, t, x, state, plant, reference):
+        y = plant.to_strict_feedback(x)[0]
+        ndso = state["ndso"]
+        xhat = ndso.xhat
+        v = xhat.at[0].set(y)  # network inputs (y, xhat_2, ..., xhat_n), eq. (10)
+        x1d, dx1d, _ = reference(t)
+        g = plant.known_g(y, xhat)
+        phisq = self._phi_sq(v)
+        pp = positive_part(state["theta"], phisq)
+        gains = self.observer_gains()
+        ph = phi_hat(ndso, self.omega)
+        drift = pp + gains * (y - xhat[0]) + ph
+        out = command_filtered_backstepping(
+            v, x1d, dx1d, drift, g, lambda numer: g[-1], state["chi"], state["zeta"],
+            self.kappa, self.eta, self.iota, self.z_eps, self.tau, self.vlimit,
+        )
+        return out, y, g, pp, phisq, gains, ph
+
+    def __call__(self, t, x, state, plant, reference):
+        out, y, g, pp, phisq, gains, _ = self._law(t, x, state, plant, reference)
+        dndso = ndso_rhs(state["ndso"], y, out.u, pp, g, gains, self.omega)
+        theta = state["theta"]
+        rate = 0.5 * self.gamma * out.z * phisq - self.lam * theta
+        if self.project_theta:
+            rate = jnp.where((theta <= 0) & (rate < 0), 0.0, rate)
+        return out.u, {"ndso": dndso, "theta": rate, "chi": out.chi_dot, "zeta": out.zeta_dot}
+
+    def diagnostics(self, t, x, state, plant, reference) -> dict:
+        out, y, g, pp, phisq, gains, ph = self._law(t, x, state, plant, reference)
+        return {
+            "u": out.u,
+            "xhat": state["ndso"].xhat,
+            "theta_hat": state["theta"],
+            "phi_hat": ph,
+            "positive_part": pp,
+            "alpha": out.alpha,
+            "s": out.s,
+            "z": out.z,
+        }
+
+
+def _check_hurwitz(c: Proposed):
+    import numpy as np
+
+    from .._validate import concrete
+
+    l_coeff, delta, sigma = concrete(c.l_coeff), concrete(c.delta), concrete(c.sigma)
+    if l_coeff is None or delta is None or sigma is None:
+        return
+    # Structure of (25) with unit g: Hurwitz iff s^n + l1 s^(n-1) + ... + ln is.
+    A = np.asarray(observer_matrix(jnp.asarray(l_coeff), jnp.asarray(delta), jnp.asarray(sigma),
+                                   jnp.ones(len(l_coeff) - 1)))
+    eig = np.linalg.eigvals(A)
+    if not np.all(eig.real < 0):
+        raise ValueError(
+            f"observer matrix A of (25) with l_coeff={l_coeff.tolist()}, delta={float(delta)} is not "
+            f"Hurwitz (eigenvalues {np.round(eig, 6).tolist()}); the NDSO would diverge"
+        )
+
+
+def paper_bases() -> tuple[GaussianRBF | None, ...]:
+    """The networks of Section 5: none at step 1; 5 nodes on `(x1, xhat2)` at step 2
+    (centres `[-2..2]` in both inputs, width 2); 9 nodes on `(x1, xhat2, xhat3)` at
+    step 3 (centres `[-2..2]` by 0.5 in the first two, `1e3 [-1..1]` by 0.25 in the
+    third, width 20)."""
+    c2 = jnp.linspace(-2.0, 2.0, 5)
+    c3 = jnp.linspace(-2.0, 2.0, 9)
+    c33 = 1e3 * jnp.linspace(-1.0, 1.0, 9)
+    return (
+        None,
+        GaussianRBF((0, 1), jnp.stack([c2, c2]), 2.0),
+        GaussianRBF((0, 1, 2), jnp.stack([c3, c3, c33]), 20.0),
+    )
+
+
+def paper_proposed(**overrides) -> Proposed:
+    """The proposed controller with every gain of Section 5.
+
+    `kappa = (500, 300, 1500)`, `eta = (2, 1, 1)`, `iota = 3/5`; `gamma = (0, 2e3,
+    2e4)`, `lambda = (0, 5e-4, 5e-4)`, `theta0 = (0, 10, 2e5)`; NDSO `sigma = 1`,
+    `delta = 2000`, `l = (3 delta, 3 delta^2, delta^3)`, `omega = (0, 15, 150)`;
+    filters `1e-4`.
+    """
+    kw = dict(
+        kappa=(500.0, 300.0, 1500.0),
+        eta=(2.0, 1.0, 1.0),
+        gamma=(0.0, 2e3, 2e4),
+        lam=(0.0, 5e-4, 5e-4),
+        theta0=(0.0, 10.0, 2e5),
+        omega=(0.0, 15.0, 150.0),
+        l_coeff=(3.0, 3.0, 1.0),
+        delta=2000.0,
+        sigma=1.0,
+        bases=paper_bases(),
+        iota=(3, 5),
+        tau=1e-4,
+    )
+    kw.update(overrides)
+    return Proposed(**kw)

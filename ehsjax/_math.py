@@ -1,0 +1,76 @@
+"""Smooth stand-ins for the non-smooth functions of the paper.
+
+The paper's laws contain `z**iota` with `iota = p/q` (p, q odd), read as the real
+odd root `sign(z) |z|**iota`, and the orifice law contains `sqrt(dp)` of a pressure
+drop that changes sign. Both have infinite derivatives at zero, so every gradient
+through a zero crossing would be infinite or NaN, and an adaptive solver would see a
+non-Lipschitz right-hand side. Each function below equals the exact one away from a
+small, explicitly named neighbourhood of zero and is infinitely differentiable
+everywhere, so values and derivatives stay consistent (finite differences agree
+with autodiff).
+"""
+
+from __future__ import annotations
+
+from fractions import Fraction
+
+import jax.numpy as jnp
+
+
+def odd_power(z, iota, eps):
+    """`sign(z) |z|**iota`, regularised below `|z| ~ eps`.
+
+    Implemented as `z * (z**2 + eps**2) ** ((iota - 1) / 2)`: exact up to a relative
+    error of `(1 - iota)/2 * (eps/z)**2` for `|z| >> eps`, linear with slope
+    `eps**(iota - 1)` at zero (finite), odd, smooth.
+    """
+    return z * (z * z + eps * eps) ** (0.5 * (iota - 1.0))
+
+
+def signed_sqrt(dp, dp_lam):
+    """`sign(dp) sqrt(|dp|)` for orifice flows, with a laminar region of width `dp_lam`.
+
+    `dp * (dp**2 + dp_lam**2) ** (-1/4)`: relative error `(dp_lam/dp)**2 / 4` for
+    `|dp| >> dp_lam`, slope `1/sqrt(dp_lam)` at zero (a laminar orifice), smooth.
+    """
+    return dp * (dp * dp + dp_lam * dp_lam) ** (-0.25)
+
+
+def check_iota(p: int, q: int) -> Fraction:
+    """Validate `iota = p/q` with p, q odd positive integers and 1/2 < iota < 1."""
+    if not (isinstance(p, int) and isinstance(q, int)) or isinstance(p, bool):
+        raise ValueError(f"iota must be given as two odd integers (p, q); got p={p!r}, q={q!r}")
+    if p <= 0 or q <= 0 or p % 2 == 0 or q % 2 == 0:
+        raise ValueError(f"iota = p/q needs odd positive p and q; got p={p}, q={q}")
+    frac = Fraction(p, q)
+    if not (Fraction(1, 2) < frac < 1):
+        raise ValueError(f"iota = {p}/{q} = {float(frac):.6g} is outside (1/2, 1)")
+    return frac
+
+
+def parse_iota(value) -> tuple[int, int]:
+    """Accept `(p, q)`, `"p/q"` or a float equal to a ratio of small odd integers."""
+    if isinstance(value, tuple | list) and len(value) == 2:
+        p, q = int(value[0]), int(value[1])
+        if p != value[0] or q != value[1]:
+            raise ValueError(f"iota=(p, q) must be integers; got {value!r}")
+    elif isinstance(value, str):
+        try:
+            ps, qs = value.split("/")
+            p, q = int(ps), int(qs)
+        except ValueError:
+            raise ValueError(f"iota must look like 'p/q'; got {value!r}") from None
+    else:
+        try:
+            f = float(value)
+        except (TypeError, ValueError):
+            raise ValueError(f"iota must be 'p/q', (p, q) or a number; got {value!r}") from None
+        if not jnp.isfinite(f):
+            raise ValueError(f"iota must be finite; got {value!r}")
+        frac = Fraction(f).limit_denominator(999)
+        if abs(float(frac) - f) > 1e-12:
+            raise ValueError(f"iota={value!r} is not a ratio of integers with q < 1000")
+        p, q = frac.numerator, frac.denominator
+        # 3/5 given as 0.6 -> (3, 5); 0.75 -> (3, 4) is then rejected for even q
+    check_iota(p, q)
+    return p, q

@@ -1,0 +1,82 @@
+"""Named controllers and JSON inputs (gains, plant overrides, references)."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+from ._controller import PID, Backstepping, paper_proposed
+from ._plant import ehs_preset
+
+CONTROLLER_NOTES = {
+    "pid": "PID of Section 5 (Kp=500, Ki=1e4, Kd=0.01)",
+    "bsc": "full-state model-based command-filtered finite-time backstepping of Section 5",
+    "proposed": "observer-based norm-estimation RBFNN controller, every gain as printed in Section 5",
+    "proposed-limited": (
+        "the proposed controller with the virtual controls limited before the command filters "
+        "(|x2d| <= 1 m/s, |x3d| <= (Ps - Pt) A1), compensation (38) still driven by the unlimited values"
+    ),
+}
+CONTROLLERS = tuple(CONTROLLER_NOTES)
+
+
+def force_limit(plant) -> float:
+    """The largest load force the cylinder can produce, `(Ps - Pt) A1` [N]."""
+    return float((plant.Ps - plant.Pt) * plant.A1)
+
+
+def make_controller(name: str, plant=None, gains: dict | None = None):
+    """A controller by name (see `CONTROLLER_NOTES`), with optional named gains."""
+    if name not in CONTROLLER_NOTES:
+        raise ValueError(f"unknown controller {name!r}; known: {list(CONTROLLERS)}")
+    if name == "pid":
+        c = PID()
+    elif name == "bsc":
+        c = Backstepping()
+    elif name == "proposed":
+        c = paper_proposed()
+    else:
+        plant = ehs_preset("paper") if plant is None else plant
+        c = paper_proposed(vlimit=(1.0, force_limit(plant)))
+    if gains:
+        c = c.with_gains(gains)
+    return c
+
+
+def load_json_object(path: str | Path, what: str) -> dict:
+    p = Path(path)
+    if not p.is_file():
+        raise ValueError(f"{what} file {str(path)!r} does not exist")
+    try:
+        d = json.loads(p.read_text())
+    except json.JSONDecodeError as e:
+        raise ValueError(f"{what} file {str(path)!r} is not valid JSON: {e}") from None
+    if not isinstance(d, dict):
+        raise ValueError(f"{what} file {str(path)!r} must hold a JSON object of name -> value; got {type(d).__name__}")
+    return d
+
+
+def load_gains(path: str | Path) -> dict:
+    """A gains file: `{"kappa1": 500, "omega3": 150, "iota": "3/5", ...}`.
+
+    A file written by `ehsjax tune` has the gains under `"gains"` (with the
+    controller name under `"controller"`); both forms are accepted.
+    """
+    d = load_json_object(path, "gains")
+    if "gains" in d and isinstance(d["gains"], dict):
+        d = d["gains"]
+    for k, v in d.items():
+        if k == "iota":
+            continue
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"gain {k!r} in {str(path)!r} must be a finite number; got {v!r}")
+    return d
+
+
+def load_plant_overrides(path: str | Path) -> dict:
+    d = load_json_object(path, "plant")
+    for k, v in d.items():
+        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
+            raise ValueError(f"plant parameter {k!r} in {str(path)!r} must be a finite number; got {v!r}")
+    return d
