@@ -68,7 +68,9 @@ class Solver(eqx.Module):
         if self.max_steps is not None:
             return self.max_steps
         if self.adaptive:
-            return 2_000_000
+            # The EHS loops take about 5e3 (PID) to 1.2e5 (BSC) steps per simulated
+            # second at the default tolerances; twice the worst, plus a floor.
+            return int(250_000 * t1) + 50_000
         return int(math.ceil(t1 / self.dt)) + 16
 
     def describe(self) -> dict:
@@ -94,20 +96,24 @@ class Solver(eqx.Module):
 
 
 # The default, chosen by measurement (benchmarks/solver_choice.py, tests/test_solver.py):
-# fixed-step Tsit5 at 1e-5 s agrees with a tight adaptive reference to well below
-# 1e-8 m in position for all three controllers on the EHS and, having no
-# per-member step control, runs in lock step under vmap without waste.
-DEFAULT_SOLVER = Solver("tsit5", dt=1e-5)
+# adaptive Tsit5 at rtol 1e-9 / atol 1e-11 keeps the position within 1e-8 m of a
+# Dopri8 rtol-1e-12 reference for the PID, BSC and proposed loops on the EHS.
+# Fixed steps were rejected: at 1e-5 s the BSC transient (|u| up to 6e4 V against
+# near-saturated chamber pressures) is numerically unstable.
+DEFAULT_SOLVER = Solver("tsit5", dt=1e-7, rtol=1e-9, atol=1e-11)
 # A very tight reference for checks.
 REFERENCE_SOLVER = Solver("dopri8", dt=1e-7, rtol=1e-11, atol=1e-13, dtmax=2e-5)
 
 
 class Bounds(eqx.Module):
     """Divergence bounds: a run stops early (code 1) when the plant state leaves its
-    valid region (`plant.diverged`), any state becomes non-finite, or
-    `|x1 - x1d| > error_bound` (default 1.0, in the output's units: m for the EHS)."""
+    valid region (`plant.diverged`), any state becomes non-finite,
+    `|x1 - x1d| > error_bound` (default 1.0, in the output's units: m for the EHS),
+    or `|u| > u_bound` (default 1e6, V for the EHS; the paper's BSC peaks near 6e4 V).
+    Checked after every accepted step."""
 
     error_bound: float = eqx.field(static=True, default=1.0)
+    u_bound: float = eqx.field(static=True, default=1e6)
     enabled: bool = eqx.field(static=True, default=True)
 
 
@@ -127,6 +133,7 @@ class Simulation:
     result: int
     stats: dict
     meta: dict
+    extra: dict = dataclasses.field(default_factory=dict)  # derived quantities (true model terms)
 
     @property
     def u(self) -> np.ndarray:
@@ -170,10 +177,12 @@ def rollout(plant, controller, reference, t1, ts_save, ts_metric, solver: Solver
     event = None
     if bounds.enabled:
         def cond_fn(t, y, args, **kwargs):
-            plant_, _, ref_ = args
+            plant_, ctrl_, ref_ = args
             xp, cs = y
             e = plant_.to_strict_feedback(xp)[0] - ref_(t)[0]
-            return plant_.diverged(xp) | ~_tree_finite(cs) | ~(jnp.abs(e) <= bounds.error_bound)
+            u, _ = ctrl_(t, xp, cs, plant_, ref_)
+            return (plant_.diverged(xp) | ~_tree_finite(cs) | ~(jnp.abs(e) <= bounds.error_bound)
+                    | ~(jnp.abs(u) <= bounds.u_bound))
 
         event = diffrax.Event(cond_fn)
     sol = diffrax.diffeqsolve(
@@ -187,7 +196,7 @@ def rollout(plant, controller, reference, t1, ts_save, ts_metric, solver: Solver
         saveat=saveat,
         stepsize_controller=ctrl,
         event=event,
-        max_steps=solver.steps_budget(float(t1)) if not isinstance(t1, jax.core.Tracer) else solver.steps_budget(ts_metric.shape[0] * 1.0),
+        max_steps=solver.steps_budget(float(t1)),
         throw=False,
         adjoint=adjoint if adjoint is not None else diffrax.RecursiveCheckpointAdjoint(),
     )

@@ -102,7 +102,7 @@ class AbstractController(eqx.Module):
                 continue
             pub = key.rstrip("0123456789")
             field = {v: k for k, v in self.gain_alias.items()}.get(pub, pub)
-            idx = int(key[len(field) :]) - 1 - self._gain_index_offset(field)
+            idx = int(key[len(pub) :]) - 1 - self._gain_index_offset(field)
             arr = jnp.asarray(getattr(new, field)).at[idx].set(float(value))
             new = eqx.tree_at(lambda c, f=field: getattr(c, f), new, arr)
         # Re-run the constructor checks on the new values.

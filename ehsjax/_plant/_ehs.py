@@ -182,8 +182,13 @@ class EHS(AbstractPlant):
         return jnp.stack([jnp.asarray(1.0), 1.0 / self.m])
 
     def diverged(self, x):
-        V1, V2 = self.volumes(x[0])
-        return ~jnp.all(jnp.isfinite(x)) | (V1 <= 0) | (V2 <= 0)
+        """Non-finite state, or the piston more than 10% of the stroke beyond either
+        end (the model has no end stops, and the volumes would eventually turn
+        negative). No velocity bound: the paper's BSC itself reaches 20 m/s in its
+        first 12 ms."""
+        margin = 0.1 * self.L
+        out_of_stroke = (x[0] < -margin) | (x[0] > self.L + margin)
+        return ~jnp.all(jnp.isfinite(x)) | out_of_stroke
 
     def parameters(self) -> dict[str, float]:
         return {k: float(getattr(self, k)) for k in list(EHS_PARAMETERS) + list(EHS_EXTRA_PARAMETERS)}

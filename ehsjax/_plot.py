@@ -1,0 +1,179 @@
+"""Matplotlib figures shared by the CLI and the notebooks (analogues of Figs. 2-9).
+
+Every axis has units; legends name the controller and the preset; the paper's
+reported error levels are drawn where they apply.
+"""
+
+from __future__ import annotations
+
+import matplotlib
+
+matplotlib.use("Agg") if matplotlib.get_backend().lower() in ("", "agg") else None
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+PAPER_LEVELS = {"pid": 1.15e-4, "bsc": 2.5e-5}
+LABELS = {
+    "pid": "PID",
+    "bsc": "BSC (full state)",
+    "proposed": "proposed (as printed)",
+    "proposed-limited": "proposed (limited virtual controls)",
+}
+COLORS = {"pid": "tab:green", "bsc": "tab:blue", "proposed": "tab:red", "proposed-limited": "tab:orange"}
+
+
+def _label(name, preset):
+    return f"{LABELS.get(name, name)} [{preset}]"
+
+
+def _valid(sim):
+    ok = np.all(np.isfinite(sim.x), axis=1)
+    return ok
+
+
+def fig_tracking(sims: dict, preset: str):
+    """Fig. 2: position and tracking error."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
+    first = next(iter(sims.values()))
+    a1.plot(first.t, first.x1d, "k--", lw=1, label="reference $x_{1d}$")
+    for name, s in sims.items():
+        ok = _valid(s)
+        a1.plot(s.t[ok], s.x[ok, 0], color=COLORS.get(name), lw=1, label=_label(name, preset))
+        a2.plot(s.t_metric, s.error_metric, color=COLORS.get(name), lw=0.8, label=_label(name, preset))
+    for name, lvl in PAPER_LEVELS.items():
+        if name in sims:
+            a2.axhline(lvl, color=COLORS[name], ls=":", lw=1, label=f"paper's {LABELS[name]} level +-{lvl:g} m")
+            a2.axhline(-lvl, color=COLORS[name], ls=":", lw=1)
+    a1.set_ylabel("position $x_1$ [m]")
+    a2.set_ylabel("error $x_1 - x_{1d}$ [m]")
+    a2.set_xlabel("time [s]")
+    a2.set_yscale("symlog", linthresh=1e-6)
+    a1.legend(fontsize=7)
+    a2.legend(fontsize=6, ncol=2)
+    a1.set_title("Tracking (cf. Fig. 2)")
+    fig.tight_layout()
+    return fig
+
+
+def _state_fig(sims, preset, idx, ylabel, title, est_key=None):
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for name, s in sims.items():
+        ok = _valid(s)
+        xs = s.extra["x_sf"] if hasattr(s, "extra") and s.extra else None
+        val = xs[:, idx] if xs is not None else s.x[:, idx]
+        ax.plot(s.t[ok], val[ok], color=COLORS.get(name), lw=1, label=_label(name, preset) + " actual")
+        if "xhat" in s.diagnostics:
+            ax.plot(s.t[ok], s.diagnostics["xhat"][ok, idx], color=COLORS.get(name), lw=1, ls="--",
+                    label=_label(name, preset) + " estimate")
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def fig_velocity(sims, preset):
+    """Fig. 3: velocity `x2`."""
+    return _state_fig(sims, preset, 1, "velocity $x_2$ [m/s]", "Velocity (cf. Fig. 3)")
+
+
+def fig_force(sims, preset):
+    """Fig. 4: load force `x3 = A1 P1 - A2 P2`."""
+    return _state_fig(sims, preset, 2, "load force $x_3$ [N]", "Load force (cf. Fig. 4)")
+
+
+def fig_control(sims, preset):
+    """Fig. 5: control input."""
+    fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6))
+    for name, s in sims.items():
+        ok = np.isfinite(s.u_metric)
+        a1.plot(s.t_metric[ok], s.u_metric[ok], color=COLORS.get(name), lw=0.8, label=_label(name, preset))
+        sel = ok & (s.t_metric <= 0.1)
+        a2.plot(s.t_metric[sel], s.u_metric[sel], color=COLORS.get(name), lw=0.8)
+    a1.set_ylabel("u [V]")
+    a1.set_yscale("symlog", linthresh=1.0)
+    a2.set_ylabel("u [V], first 0.1 s")
+    a2.set_yscale("symlog", linthresh=1.0)
+    a2.set_xlabel("time [s]")
+    a1.set_title("Control input (cf. Fig. 5)")
+    a1.legend(fontsize=7)
+    fig.tight_layout()
+    return fig
+
+
+def fig_estimates(sim, name, preset):
+    """Fig. 6: actual vs estimated states of (1)."""
+    n = sim.diagnostics["xhat"].shape[1]
+    fig, axes = plt.subplots(n - 1, 1, figsize=(8, 2.6 * (n - 1)), sharex=True)
+    axes = np.atleast_1d(axes)
+    ok = _valid(sim)
+    units = ["m", "m/s", "N", "units of $x_4$"]
+    for k in range(1, n):
+        ax = axes[k - 1]
+        ax.plot(sim.t[ok], sim.extra["x_sf"][ok, k], "k", lw=1, label=f"actual $x_{k + 1}$")
+        ax.plot(sim.t[ok], sim.diagnostics["xhat"][ok, k], "r-.", lw=1, label=f"estimate $\\hat x_{k + 1}$")
+        ax.set_ylabel(f"$x_{k + 1}$ [{units[k] if k < len(units) else ''}]")
+        ax.legend(fontsize=7)
+    axes[0].set_title(f"Actual vs estimated states (cf. Fig. 6) - {_label(name, preset)}")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def fig_theta(sim, name, preset):
+    """Fig. 7: norm estimates `theta_hat_k` for the steps with a network."""
+    th = sim.diagnostics["theta_hat"]
+    steps = [k for k in range(th.shape[1]) if np.nanmax(np.abs(th[:, k])) > 0]
+    fig, axes = plt.subplots(len(steps), 1, figsize=(8, 2.6 * len(steps)), sharex=True)
+    axes = np.atleast_1d(axes)
+    ok = _valid(sim)
+    for ax, k in zip(axes, steps, strict=True):
+        ax.plot(sim.t[ok], th[ok, k], lw=1)
+        ax.set_ylabel(f"$\\hat\\theta_{k + 1}$ [-]")
+    axes[0].set_title(f"Norm estimates (cf. Fig. 7) - {_label(name, preset)}")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def fig_positive_part(sim, name, preset):
+    """Fig. 8: positive part `0.5 theta_hat phi^T phi` and `phi_hat` per network step."""
+    pp, ph = sim.diagnostics["positive_part"], sim.diagnostics["phi_hat"]
+    steps = [k for k in range(pp.shape[1]) if np.nanmax(np.abs(pp[:, k])) > 0]
+    fig, axes = plt.subplots(len(steps), 1, figsize=(8, 2.6 * len(steps)), sharex=True)
+    axes = np.atleast_1d(axes)
+    ok = _valid(sim)
+    units = {1: "m/s$^2$", 2: "N/s"}
+    for ax, k in zip(axes, steps, strict=True):
+        ax.plot(sim.t[ok], pp[ok, k], "b", lw=1, label="positive part $0.5\\hat\\theta\\varphi^T\\varphi$")
+        ax.plot(sim.t[ok], ph[ok, k], "r-.", lw=1, label="$\\hat\\phi$")
+        ax.set_ylabel(f"step {k + 1} [{units.get(k, '')}]")
+        ax.legend(fontsize=7)
+    axes[0].set_title(f"Positive part and lumped estimate (cf. Fig. 8) - {_label(name, preset)}")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def fig_approximation(sim, name, preset):
+    """Fig. 9: `positive part + phi_hat` against the true `f_k + d_k + (g_k - g_k^known) x_{k+1}`."""
+    pp, ph = sim.diagnostics["positive_part"], sim.diagnostics["phi_hat"]
+    f = sim.extra["f_true"]
+    target = sim.extra["lumped_true"] + pp
+    steps = [k for k in range(pp.shape[1]) if np.nanmax(np.abs(pp[:, k])) > 0]
+    fig, axes = plt.subplots(len(steps), 1, figsize=(8, 2.8 * len(steps)), sharex=True)
+    axes = np.atleast_1d(axes)
+    ok = _valid(sim)
+    units = {1: "m/s$^2$", 2: "N/s"}
+    for ax, k in zip(axes, steps, strict=True):
+        ax.plot(sim.t[ok], f[ok, k], "k", lw=1, label=f"true $f_{k + 1}$")
+        ax.plot(sim.t[ok], target[ok, k], "g", lw=0.8, alpha=0.7,
+                label=f"true $f_{k + 1} + d_{k + 1} + (g_{k + 1} - g^{{known}}_{k + 1})x_{k + 2}$")
+        ax.plot(sim.t[ok], pp[ok, k] + ph[ok, k], "r-.", lw=1, label="estimate: positive part + $\\hat\\phi$")
+        ax.set_ylabel(f"step {k + 1} [{units.get(k, '')}]")
+        ax.legend(fontsize=7)
+    axes[0].set_title(f"Approximation of the unknown dynamics (cf. Fig. 9) - {_label(name, preset)}")
+    axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,96 @@
+"""The closed loop: tracking of the paper's PID and BSC, the default solver, bad input."""
+
+import numpy as np
+import pytest
+
+import ehsjax as ej
+
+
+@pytest.fixture(scope="module")
+def plant():
+    return ej.ehs_preset("paper")
+
+
+@pytest.fixture(scope="module")
+def pid_run(plant):
+    return ej.simulate(plant, ej.PID(), t1=4.0)
+
+
+@pytest.fixture(scope="module")
+def bsc_run(plant):
+    return ej.simulate(plant, ej.Backstepping(), t1=4.0)
+
+
+def test_pid_tracks_at_the_measured_level(pid_run):
+    m = pid_run.metrics
+    assert m["success"]
+    # An independent scipy model measured 5.3e-4 m and |u| up to 127 V (DOMAIN.md);
+    # the paper reports 1.15e-4 m (see README for the difference).
+    assert 4.5e-4 < m["max_abs_error_steady"] < 6.5e-4
+    assert 110 < m["max_abs_u"] < 140
+    assert m["rms_error_steady"] < m["max_abs_error_steady"]
+
+
+def test_bsc_tracks_below_the_papers_level(bsc_run, pid_run):
+    m = bsc_run.metrics
+    assert m["success"]
+    assert m["max_abs_error_steady"] <= 2.5e-5
+    assert m["max_abs_error_steady"] < 2e-6  # filter-lag level, ~5.8e-7 m
+    assert m["max_abs_error_steady"] < 0.01 * pid_run.metrics["max_abs_error_steady"]
+
+
+def test_records_say_how_numbers_were_obtained(bsc_run):
+    meta = bsc_run.meta
+    assert meta["solver"]["method"] == ej.DEFAULT_SOLVER.method
+    assert meta["solver"]["rtol"] == ej.DEFAULT_SOLVER.rtol
+    assert meta["steady_window"] == [2.0, 4.0]
+    assert meta["t1"] == 4.0
+    assert set(meta["plant_parameters"]) >= {"L", "A1", "A2", "m", "b1", "b2", "b3", "Fext", "beta", "V10", "V20", "kt", "Ps", "Pt", "Ct"}
+    assert bsc_run.stats["num_steps"] > 0
+
+
+def test_default_solver_matches_tight_reference_pid(plant, pid_run):
+    ref = ej.simulate(plant, ej.PID(), t1=4.0, solver=ej.REFERENCE_SOLVER)
+    assert ref.metrics["success"]
+    assert np.max(np.abs(pid_run.error_metric - ref.error_metric)) < 1e-8
+
+
+@pytest.mark.slow
+def test_default_solver_matches_tight_reference_bsc(plant, bsc_run):
+    ref = ej.simulate(plant, ej.Backstepping(), t1=4.0, solver=ej.REFERENCE_SOLVER)
+    assert ref.metrics["success"]
+    assert np.max(np.abs(bsc_run.error_metric - ref.error_metric)) < 1e-8
+
+
+def test_new_gains_do_not_recompile(plant):
+    from ehsjax._closed_loop import _simulate_jit
+
+    ej.simulate(plant, ej.PID(), t1=0.2)
+    before = _simulate_jit._cached._cache_size()
+    ej.simulate(plant, ej.PID(Kp=400.0, Ki=2e4), t1=0.2)
+    ej.simulate(plant.replace(m=0.4), ej.PID(Kd=0.02), t1=0.2)
+    assert _simulate_jit._cached._cache_size() == before
+
+
+def test_literal_proposed_diverges_and_is_flagged(plant):
+    s = ej.simulate(plant, ej.paper_proposed(), t1=1.0)
+    assert s.result == 1 and not s.metrics["success"]
+    assert s.metrics["max_abs_error_steady"] == np.inf  # flagged, never NaN
+
+
+@pytest.mark.parametrize("t1", [0.0, -1.0, float("nan"), float("inf")])
+def test_bad_horizon(plant, t1):
+    with pytest.raises(ValueError, match="t1"):
+        ej.simulate(plant, ej.PID(), t1=t1)
+
+
+def test_order_mismatch(plant):
+    with pytest.raises(ValueError, match="order"):
+        ej.simulate(plant, ej.Backstepping(kappa=(1.0, 2.0), eta=(1.0, 1.0), tau=1e-3), t1=0.1)
+
+
+def test_bad_solver():
+    with pytest.raises(ValueError, match="method"):
+        ej.Solver("rk99")
+    with pytest.raises(ValueError, match="rtol"):
+        ej.Solver("tsit5", rtol=1e-6)
