@@ -70,6 +70,8 @@ Conventions and decisions (the paper leaves them open):
   (3.8 at `iota = 3/5`) at every step with an unknown part. So the observer and
   `omega` conditions of (72) cannot hold together, whatever the gains, `Q` or the
   diagonal rescaling (which only changes `g`): `certify` reports this in `notes`.
+  The same holds with the `(iota+1) lambda_max(P)` reading of (34): then the bound
+  is `max(0, 2 g_{n-1} - 1 - iota)^2/4 - K < 0`.
   Under rescaling the bound is `-2 omega_bar^2 - omega_bar^4` (approached as
   `g~_{n-1} -> 0`) when `omega_bar^2 >= 1/(2+iota)`, else
   `a^2/(sigma^2 (2+iota)) - 2 omega_bar^2 - omega_bar^4`.
@@ -113,7 +115,9 @@ _LOG_SCALE_MAX = 50.0
 def _iota_value(iota) -> float:
     """`iota` as a float after `parse_iota`/`check_iota` (`p/q`, p, q odd, in (1/2, 1))."""
     if isinstance(iota, jax.core.Tracer):
-        raise ValueError("iota is a rational exponent p/q and must be static (not traced)")
+        raise ValueError(
+            "iota is a rational exponent p/q and must be static (not traced)"
+        )
     try:
         p, q = parse_iota(iota)
     except ValueError as err:
@@ -131,15 +135,21 @@ def _check_values(name: str, a, *, lower=None, strict=False) -> None:
         bad = v <= lower if strict else v < lower
         if np.any(bad):
             rel = ">" if strict else ">="
-            raise ValueError(f"{name} must be {rel} {lower}; got {np.asarray(v).tolist()}")
+            raise ValueError(
+                f"{name} must be {rel} {lower}; got {np.asarray(v).tolist()}"
+            )
 
 
 def _vector(name: str, x, n: int | None, *, lower=None, strict=False):
     a = jnp.asarray(x, dtype=jnp.float64)
     if a.ndim != 1:
-        raise ValueError(f"{name} must be a vector with one entry per step; got shape {a.shape}")
+        raise ValueError(
+            f"{name} must be a vector with one entry per step; got shape {a.shape}"
+        )
     if n is not None and a.shape[0] != n:
-        raise ValueError(f"{name} must have {n} entries; got {a.shape[0]} (shape {a.shape})")
+        raise ValueError(
+            f"{name} must have {n} entries; got {a.shape[0]} (shape {a.shape})"
+        )
     _check_values(name, a, lower=lower, strict=strict)
     return a
 
@@ -152,11 +162,15 @@ def _scalar(name: str, x, *, lower=None, strict=False):
     return a
 
 
-def _validate(kappa, eta, iota, gamma, lam, omega, l_coeff, delta, sigma, g_bar, Q_chol):
+def _validate(
+    kappa, eta, iota, gamma, lam, omega, l_coeff, delta, sigma, g_bar, Q_chol
+):
     kappa = _vector("kappa", kappa, None)
     n = kappa.shape[0]
     if n < 2:
-        raise ValueError(f"kappa must have one entry per step, n >= 2; got shape {kappa.shape}")
+        raise ValueError(
+            f"kappa must have one entry per step, n >= 2; got shape {kappa.shape}"
+        )
     iota_f = _iota_value(iota)
     out = dict(
         kappa=kappa,
@@ -167,7 +181,9 @@ def _validate(kappa, eta, iota, gamma, lam, omega, l_coeff, delta, sigma, g_bar,
         l_coeff=_vector("l_coeff", l_coeff, n),
         delta=_scalar("delta", delta, lower=0.0, strict=True),
         sigma=_scalar("sigma", sigma, lower=0.0, strict=True),
-        g_bar=_vector("g_bar (bounds of g_1..g_{n-1})", g_bar, n - 1, lower=0.0, strict=True),
+        g_bar=_vector(
+            "g_bar (bounds of g_1..g_{n-1})", g_bar, n - 1, lower=0.0, strict=True
+        ),
     )
     if Q_chol is not None:
         L = jnp.asarray(Q_chol, dtype=jnp.float64)
@@ -217,7 +233,12 @@ def _observer_margin(A, Q, sigma, iota, omega_bar, g_max):
     P = lyapunov_solve(A, Q)
     pn = _spectral_norm_sym(P)
     lq = jnp.linalg.eigvalsh(Q)[0]
-    return lq / sigma - pn**2 - (iota + 1.0) * pn**2 - _omega_term(omega_bar, g_max), P, pn, lq
+    return (
+        lq / sigma - pn**2 - (iota + 1.0) * pn**2 - _omega_term(omega_bar, g_max),
+        P,
+        pn,
+        lq,
+    )
 
 
 def _known_mask(omega, gamma, lam):
@@ -225,7 +246,18 @@ def _known_mask(omega, gamma, lam):
 
 
 def margins(
-    kappa, eta, iota, gamma, lam, omega, l_coeff, delta, sigma, g_bar, Q_chol=None, known=None
+    kappa,
+    eta,
+    iota,
+    gamma,
+    lam,
+    omega,
+    l_coeff,
+    delta,
+    sigma,
+    g_bar,
+    Q_chol=None,
+    known=None,
 ) -> dict:
     """Signed margins (left-hand sides) of the five conditions (72), differentiable.
 
@@ -256,7 +288,9 @@ def margins(
     computation and raises `ValueError` naming the value; under `jit`/`grad` only
     shapes and `iota` are checked. The computation itself is jitted (`iota` static).
     """
-    v, iota_f = _validate(kappa, eta, iota, gamma, lam, omega, l_coeff, delta, sigma, g_bar, Q_chol)
+    v, iota_f = _validate(
+        kappa, eta, iota, gamma, lam, omega, l_coeff, delta, sigma, g_bar, Q_chol
+    )
     n = v["kappa"].shape[0]
     if known is None:
         known = _known_mask(v["omega"], v["gamma"], v["lam"])
@@ -265,12 +299,26 @@ def margins(
         if known.shape != (n,):
             raise ValueError(f"known must have shape ({n},); got {known.shape}")
     L = jnp.eye(n) if v["Q_chol"] is None else v["Q_chol"]
-    return _margins_core(v["kappa"], v["eta"], v["gamma"], v["lam"], v["omega"], v["l_coeff"],
-                         v["delta"], v["sigma"], v["g_bar"], L, known, iota=iota_f)
+    return _margins_core(
+        v["kappa"],
+        v["eta"],
+        v["gamma"],
+        v["lam"],
+        v["omega"],
+        v["l_coeff"],
+        v["delta"],
+        v["sigma"],
+        v["g_bar"],
+        L,
+        known,
+        iota=iota_f,
+    )
 
 
 @functools.partial(jax.jit, static_argnames=("iota",))
-def _margins_core(kappa, eta, gamma, lam, omega, l_coeff, delta, sigma, g_bar, L, known, *, iota):
+def _margins_core(
+    kappa, eta, gamma, lam, omega, l_coeff, delta, sigma, g_bar, L, known, *, iota
+):
     n = kappa.shape[0]
     applicable = ~known
     A = observer_matrix(l_coeff, delta, sigma, g_bar)
@@ -332,6 +380,49 @@ def _margins_core(kappa, eta, gamma, lam, omega, l_coeff, delta, sigma, g_bar, L
     }
 
 
+_SWEEP_KEYS = (
+    "omega",
+    "lambda",
+    "observer",
+    "kappa",
+    "kappa_iota",
+    "observer_upper_bound",
+    "spectral_abscissa",
+    "hurwitz",
+    "Gamma1",
+    "Gamma2",
+)
+
+
+def margins_of(controller, plant) -> dict:
+    """`margins` for a `Proposed`-like controller on a plant; jit/vmap friendly.
+
+    Real arrays only (keys `omega, lambda, observer, kappa, kappa_iota,
+    observer_upper_bound, spectral_abscissa, hurwitz, Gamma1, Gamma2`). The observer
+    margin is at `Q = I` (no optimisation inside a trace); `observer_upper_bound`
+    bounds it over every `Q`. Steps with no unknown part as in `certify`.
+    """
+    omega, gamma, lam = controller.omega, controller.gamma, controller.lam
+    known = (omega == 0) & (gamma == 0) & (lam == 0)
+    bases = getattr(controller, "bases", None)
+    if bases is not None and len(bases) == known.shape[0]:
+        known = known & jnp.asarray([b is None for b in bases])
+    m = margins(
+        controller.kappa,
+        controller.eta,
+        tuple(controller.iota_pq),
+        gamma,
+        lam,
+        omega,
+        controller.l_coeff,
+        controller.delta,
+        controller.sigma,
+        plant.g_bounds(),
+        known=known,
+    )
+    return {k: m[k] for k in _SWEEP_KEYS}
+
+
 def _gamma2(eta, gamma, lam, iota, applicable):
     """`Gamma2` of (69): `min(2^((iota+1)/2), 2^((iota+1)/2) eta_k, lambda_k/(2 gamma_k)^((1-iota)/2))`.
 
@@ -353,7 +444,9 @@ def _gamma2(eta, gamma, lam, iota, applicable):
 
 def _scaled_matrix(A, u):
     """`S A S^-1`, `S = diag(s)`, `s_1 = 1`, `log s_k = U tanh(u_k/U)` (`u = 0`: `S = I` exactly)."""
-    logs = jnp.concatenate([jnp.zeros(1), _LOG_SCALE_MAX * jnp.tanh(u / _LOG_SCALE_MAX)])
+    logs = jnp.concatenate(
+        [jnp.zeros(1), _LOG_SCALE_MAX * jnp.tanh(u / _LOG_SCALE_MAX)]
+    )
     s = jnp.exp(logs)
     return s[:, None] * A / s[None, :], s
 
@@ -376,7 +469,9 @@ def _pieces(theta, A, sigma, iota, omega_bar):
     pn = _spectral_norm_sym(P0)
     logr = 2.0 * jnp.log(lq) - 2.0 * jnp.log(pn)
     g_scaled = jnp.diagonal(At, 1) / sigma
-    margin = jnp.exp(logr) / (4.0 * sigma**2 * (2.0 + iota)) - _omega_term(omega_bar, jnp.max(g_scaled))
+    margin = jnp.exp(logr) / (4.0 * sigma**2 * (2.0 + iota)) - _omega_term(
+        omega_bar, jnp.max(g_scaled)
+    )
     return logr, margin
 
 
@@ -408,7 +503,9 @@ def _optimise_one(theta0, free, A, sigma, iota, omega_bar, steps: int):
         k = key(logr, margin)
         better = k > best_key
         best_key = jnp.where(better, k, best_key)
-        best_theta = jax.tree.map(lambda a, b: jnp.where(better, a, b), theta, best_theta)
+        best_theta = jax.tree.map(
+            lambda a, b: jnp.where(better, a, b), theta, best_theta
+        )
         upd, state = opt.update(jax.tree.map(jnp.negative, g), state, theta)
         return (optax.apply_updates(theta, upd), state, best_key, best_theta), None
 
@@ -424,7 +521,9 @@ def _optimise_one(theta0, free, A, sigma, iota, omega_bar, steps: int):
 @functools.partial(jax.jit, static_argnames=("steps",))
 def _optimise(theta0, free, A, sigma, iota, omega_bar, steps: int):
     """`_optimise_one` vmapped over the starts (leading axis of `theta0` and `free`)."""
-    return jax.vmap(lambda th, fr: _optimise_one(th, fr, A, sigma, iota, omega_bar, steps))(theta0, free)
+    return jax.vmap(
+        lambda th, fr: _optimise_one(th, fr, A, sigma, iota, omega_bar, steps)
+    )(theta0, free)
 
 
 @jax.jit
@@ -441,8 +540,15 @@ def _finalise(theta, A, sigma, iota, omega_bar):
     g_scaled = jnp.diagonal(At, 1) / sigma
     margin, P, _, _ = _observer_margin(At, Q, sigma, iota, omega_bar, jnp.max(g_scaled))
     logr = 2.0 * jnp.log(lq) - 2.0 * jnp.log(pn)
-    return {"margin": margin, "Q": Q, "P": P, "scaling": s, "A_scaled": At, "g_scaled": g_scaled,
-            "log_ratio": logr}
+    return {
+        "margin": margin,
+        "Q": Q,
+        "P": P,
+        "scaling": s,
+        "A_scaled": At,
+        "g_scaled": g_scaled,
+        "log_ratio": logr,
+    }
 
 
 def _root_radius(A, sigma):
@@ -473,8 +579,10 @@ def _starts(A, sigma):
     g = np.abs(np.diagonal(A, 1) / sigma)
     rho = _root_radius(A, sigma)
     lim = _LOG_SCALE_MAX - 1.0
-    scal = [np.clip(np.cumsum(np.log(g) - math.log(c)), -lim, lim)
-            for c in (rho, math.sqrt(rho), 1.0, 1.0 / rho)]
+    scal = [
+        np.clip(np.cumsum(np.log(g) - math.log(c)), -lim, lim)
+        for c in (rho, math.sqrt(rho), 1.0, 1.0 / rho)
+    ]
     z_d, z_B, z_u = np.zeros(n), np.zeros((n, n)), np.zeros(n - 1)
     starts, free = [(z_d, z_B, z_u)], [False]
     for u in scal[:2]:
@@ -485,7 +593,10 @@ def _starts(A, sigma):
         raw = _LOG_SCALE_MAX * np.arctanh(u / _LOG_SCALE_MAX)
         starts.append((z_d, z_B, raw))
         free.append(True)
-    theta0 = tuple(jnp.asarray(np.stack([st[i] for st in starts]), dtype=jnp.float64) for i in range(3))
+    theta0 = tuple(
+        jnp.asarray(np.stack([st[i] for st in starts]), dtype=jnp.float64)
+        for i in range(3)
+    )
     return theta0, jnp.asarray(free)
 
 
@@ -493,7 +604,11 @@ def _search(A, sigma, iota, omega_bar, steps):
     """Run all starts at once (one compilation); return the best unscaled and the best
     rescaled result (the rescaled one ranges over every start, unscaled ones included)."""
     theta0, free = _starts(A, float(sigma))
-    args = (jnp.asarray(float(sigma)), jnp.asarray(float(iota)), jnp.asarray(float(omega_bar)))
+    args = (
+        jnp.asarray(float(sigma)),
+        jnp.asarray(float(iota)),
+        jnp.asarray(float(omega_bar)),
+    )
     A = jnp.asarray(A, dtype=jnp.float64)
     logr, margin, thetas = _optimise(theta0, free, A, *args, steps=int(steps))
     logr, margin, free = np.asarray(logr), np.asarray(margin), np.asarray(free)
@@ -511,7 +626,9 @@ def _search(A, sigma, iota, omega_bar, steps):
     return out
 
 
-def best_observer_q(A, sigma, iota, omega_bar, *, steps: int = 500, rescale: bool = False) -> dict:
+def best_observer_q(
+    A, sigma, iota, omega_bar, *, steps: int = 500, rescale: bool = False
+) -> dict:
     """Maximise the observer margin of (72) over `Q > 0` (and, with `rescale`, over the
     diagonal state scaling `s`, `s_1 = 1`; see `certify`).
 
@@ -522,7 +639,9 @@ def best_observer_q(A, sigma, iota, omega_bar, *, steps: int = 500, rescale: boo
     (evaluated directly at the returned `Q`), `Q`, `P`, `scaling`, `A_scaled`,
     `g_scaled`, `log_ratio` (`log r`).
     """
-    return _search(A, sigma, iota, omega_bar, steps)["rescaled" if rescale else "unscaled"]
+    return _search(A, sigma, iota, omega_bar, steps)[
+        "rescaled" if rescale else "unscaled"
+    ]
 
 
 # --------------------------------------------------------------------------------------
@@ -530,7 +649,9 @@ def best_observer_q(A, sigma, iota, omega_bar, *, steps: int = 500, rescale: boo
 # --------------------------------------------------------------------------------------
 
 
-def constant_C(iota, lam, gamma, g_bar, phi_bar, theta_star, varpi, applicable) -> float:
+def constant_C(
+    iota, lam, gamma, g_bar, phi_bar, theta_star, varpi, applicable
+) -> float:
     """`C` of (69).
 
     `C = 1/2 sum phi_bar_k^2 + sum lambda_k theta*_k^2/(2 gamma_k) + sum_{k<n} g_k varpi_{k+1}
@@ -541,12 +662,20 @@ def constant_C(iota, lam, gamma, g_bar, phi_bar, theta_star, varpi, applicable) 
     lam, gamma = np.asarray(lam, float), np.asarray(gamma, float)
     app = np.asarray(applicable, bool)
     n = lam.shape[0]
-    phi_bar, theta_star, varpi = (np.asarray(x, float) for x in (phi_bar, theta_star, varpi))
+    phi_bar, theta_star, varpi = (
+        np.asarray(x, float) for x in (phi_bar, theta_star, varpi)
+    )
     with np.errstate(divide="ignore", invalid="ignore"):
-        t_theta = np.where(gamma > 0, lam * theta_star**2 / (2 * np.where(gamma > 0, gamma, 1.0)),
-                           np.where(lam > 0, np.inf, 0.0))
-        t_leak = np.where(gamma > 0, lam * (1 - iota) / (4 * np.where(gamma > 0, gamma, 1.0)),
-                          np.where(lam > 0, np.inf, 0.0))
+        t_theta = np.where(
+            gamma > 0,
+            lam * theta_star**2 / (2 * np.where(gamma > 0, gamma, 1.0)),
+            np.where(lam > 0, np.inf, 0.0),
+        )
+        t_leak = np.where(
+            gamma > 0,
+            lam * (1 - iota) / (4 * np.where(gamma > 0, gamma, 1.0)),
+            np.where(lam > 0, np.inf, 0.0),
+        )
     t_theta = np.where(app, t_theta, 0.0)
     t_leak = np.where(app, t_leak, 0.0)
     return float(
@@ -561,13 +690,21 @@ def constant_C(iota, lam, gamma, g_bar, phi_bar, theta_star, varpi, applicable) 
 def settling_time_bound(gamma1, gamma2, iota, lambda0, W0) -> tuple[float | None, str]:
     """`T_c - t0` of (70) (Lemma 3 (6) with `beta = (iota+1)/2`), or `None` with the reason."""
     if not (gamma1 > 0 and math.isfinite(gamma1)):
-        return None, f"Gamma1 = {gamma1:.6g} <= 0 (or not finite): Lemma 3 does not apply, no T_c"
+        return (
+            None,
+            f"Gamma1 = {gamma1:.6g} <= 0 (or not finite): Lemma 3 does not apply, no T_c",
+        )
     if not (gamma2 > 0 and math.isfinite(gamma2)):
-        return None, f"Gamma2 = {gamma2:.6g} <= 0 (or not finite): Lemma 3 does not apply, no T_c"
+        return (
+            None,
+            f"Gamma2 = {gamma2:.6g} <= 0 (or not finite): Lemma 3 does not apply, no T_c",
+        )
     one_b = (1.0 - iota) / 2.0
     w = W0**one_b
     t1 = math.log((lambda0 * gamma1 * w + gamma2) / gamma2) / (lambda0 * gamma1 * one_b)
-    t2 = math.log((gamma1 * w + lambda0 * gamma2) / (lambda0 * gamma2)) / (gamma1 * one_b)
+    t2 = math.log((gamma1 * w + lambda0 * gamma2) / (lambda0 * gamma2)) / (
+        gamma1 * one_b
+    )
     return max(t1, t2), "T_c - t0 from (70)"
 
 
@@ -643,11 +780,15 @@ class Certificate:
     def to_dict(self) -> dict[str, Any]:
         return {
             "hurwitz": bool(self.hurwitz),
-            "eigenvalues": [[float(z.real), float(z.imag)] for z in np.asarray(self.eigenvalues)],
+            "eigenvalues": [
+                [float(z.real), float(z.imag)] for z in np.asarray(self.eigenvalues)
+            ],
             "conditions": _jsonify(self.conditions),
             "observer_margin_identity_Q": _jf(self.observer_margin_identity_Q),
             "observer_margin_best_Q": _jf(self.observer_margin_best_Q),
-            "best_Q": None if self.best_Q is None else _jsonify(np.asarray(self.best_Q)),
+            "best_Q": None
+            if self.best_Q is None
+            else _jsonify(np.asarray(self.best_Q)),
             "observer_margin_upper_bound": _jf(self.observer_margin_upper_bound),
             "sigma_cancels": _jsonify(self.sigma_cancels),
             "Gamma1": _jf(self.Gamma1),
@@ -672,7 +813,9 @@ def _bounds(bounds, n, applicable, theta0):
     bounds = {} if bounds is None else dict(bounds)
     unknown = set(bounds) - set(_BOUND_KEYS)
     if unknown:
-        raise ValueError(f"unknown bounds {sorted(unknown)}; known keys: {list(_BOUND_KEYS)}")
+        raise ValueError(
+            f"unknown bounds {sorted(unknown)}; known keys: {list(_BOUND_KEYS)}"
+        )
     out, assumptions = {}, []
     sizes = {"phi_bar": n, "theta_star": n, "varpi": n - 1}
     for key, size in sizes.items():
@@ -681,9 +824,13 @@ def _bounds(bounds, n, applicable, theta0):
             if a.ndim == 0:
                 a = np.full(size, float(a))
             if a.shape != (size,):
-                raise ValueError(f"bounds[{key!r}] must have {size} entries; got shape {a.shape}")
+                raise ValueError(
+                    f"bounds[{key!r}] must have {size} entries; got shape {a.shape}"
+                )
             if not np.all(np.isfinite(a)) or np.any(a < 0):
-                raise ValueError(f"bounds[{key!r}] must be finite and >= 0; got {a.tolist()}")
+                raise ValueError(
+                    f"bounds[{key!r}] must be finite and >= 0; got {a.tolist()}"
+                )
             out[key] = a
     app = np.asarray(applicable, bool)
     if "phi_bar" not in out:
@@ -726,7 +873,17 @@ def _rescale_explanation() -> str:
 
 
 def _controller_arrays(controller):
-    names = ("kappa", "eta", "gamma", "lam", "theta0", "omega", "l_coeff", "delta", "sigma")
+    names = (
+        "kappa",
+        "eta",
+        "gamma",
+        "lam",
+        "theta0",
+        "omega",
+        "l_coeff",
+        "delta",
+        "sigma",
+    )
     missing = [k for k in names if not hasattr(controller, k)]
     if missing or not hasattr(controller, "iota_pq"):
         raise ValueError(
@@ -735,8 +892,17 @@ def _controller_arrays(controller):
     return {k: getattr(controller, k) for k in names}, tuple(controller.iota_pq)
 
 
-def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=True,
-            rescale=True, steps: int = 500) -> Certificate:
+def certify(
+    controller,
+    plant,
+    *,
+    bounds=None,
+    lambda0=0.5,
+    W0=None,
+    optimise_Q=True,
+    rescale=True,
+    steps: int = 500,
+) -> Certificate:
     """Certificate of Theorem 2 for a `Proposed` controller on a plant.
 
     1. Validates the gains (shapes, order against `plant.order`, finiteness, `iota`),
@@ -766,7 +932,9 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
     if n is None:
         raise ValueError(f"kappa must be a vector; got shape {np.shape(g['kappa'])}")
     if int(plant.order) != n:
-        raise ValueError(f"controller order {n} does not match plant order {plant.order}")
+        raise ValueError(
+            f"controller order {n} does not match plant order {plant.order}"
+        )
     g_bar = jnp.asarray(plant.g_bounds(), dtype=jnp.float64)
     lambda0 = float(lambda0)
     if not (0.0 < lambda0 < 1.0):
@@ -774,7 +942,9 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
     assumptions: list[str] = []
     if W0 is None:
         W0 = 1.0
-        assumptions.append("ASSUMED W_n(t0) = 1 (placeholder; pass W0 for the actual initial value)")
+        assumptions.append(
+            "ASSUMED W_n(t0) = 1 (placeholder; pass W0 for the actual initial value)"
+        )
     else:
         W0 = float(W0)
         if not (math.isfinite(W0) and W0 >= 0):
@@ -787,8 +957,18 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
     bases = getattr(controller, "bases", None)
     if bases is not None and len(bases) == n:
         known = known & np.array([b is None for b in bases])
-    args = (g["kappa"], g["eta"], iota_pq, g["gamma"], g["lam"], g["omega"], g["l_coeff"],
-            g["delta"], g["sigma"], g_bar)
+    args = (
+        g["kappa"],
+        g["eta"],
+        iota_pq,
+        g["gamma"],
+        g["lam"],
+        g["omega"],
+        g["l_coeff"],
+        g["delta"],
+        g["sigma"],
+        g_bar,
+    )
     m = margins(*args, known=jnp.asarray(known))
     applicable = np.asarray(m["applicable"])
     hurwitz = bool(m["hurwitz"])
@@ -804,8 +984,10 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
     if hurwitz and (optimise_Q or rescale):
         search = _search(m["A"], sigma, iota, omega_bar, steps)
     if search is not None and optimise_Q:
-        best = search["unscaled"]
-        obs_best = max(best["margin"], obs_identity)
+        best = dict(search["unscaled"])
+        if obs_identity > best["margin"]:  # only by rounding: Q = I is a start
+            best.update(margin=obs_identity, Q=np.eye(n), P=np.asarray(m["P"]))
+        obs_best = best["margin"]
     if not hurwitz:
         notes["observer"] = (
             "A of (25) is not Hurwitz (max Re eig = "
@@ -820,11 +1002,18 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
     for k in range(n):
         conditions.append(_entry("omega", k, float(m["omega"][k]), bool(applicable[k])))
     for k in range(n):
-        conditions.append(_entry("lambda", k, float(m["lambda"][k]), bool(applicable[k])))
-    obs_entry = {"name": "observer", "k": None, "margin": obs_best, "holds": bool(hurwitz and obs_best > 0),
-                 "applicable": True,
-                 "note": ("at the best Q found" if best is not None else "at Q = I")
-                 + ("" if hurwitz else "; A not Hurwitz")}
+        conditions.append(
+            _entry("lambda", k, float(m["lambda"][k]), bool(applicable[k]))
+        )
+    obs_entry = {
+        "name": "observer",
+        "k": None,
+        "margin": obs_best,
+        "holds": bool(hurwitz and obs_best > 0),
+        "applicable": True,
+        "note": ("at the best Q found" if best is not None else "at Q = I")
+        + ("" if hurwitz else "; A not Hurwitz"),
+    }
     conditions.append(obs_entry)
     for k in range(n):
         conditions.append(_entry("kappa", k, float(m["kappa"][k]), True))
@@ -837,8 +1026,16 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
     gamma2 = float(m["Gamma2"])
     b, assumed = _bounds(bounds, n, applicable, g["theta0"])
     assumptions += assumed
-    C = constant_C(iota, lam, gamma, np.asarray(g_bar), b["phi_bar"], b["theta_star"], b["varpi"],
-                   applicable)
+    C = constant_C(
+        iota,
+        lam,
+        gamma,
+        np.asarray(g_bar),
+        b["phi_bar"],
+        b["theta_star"],
+        b["varpi"],
+        applicable,
+    )
     Tc, notes["Tc_bound"] = settling_time_bound(gamma1, gamma2, iota, lambda0, W0)
     Wb, notes["W_bound"] = ultimate_bound(gamma1, gamma2, C, iota, lambda0)
     notes["Gamma1"] = (
@@ -848,7 +1045,9 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
         "lambda_k(1-iota); this report follows (69) as printed"
     )
     if not gamma1 > 0:
-        notes["Gamma1"] += f"; Gamma1 = {gamma1:.6g} <= 0, so Lemma 3, (70) and (71) do not apply"
+        notes["Gamma1"] += (
+            f"; Gamma1 = {gamma1:.6g} <= 0, so Lemma 3, (70) and (71) do not apply"
+        )
     notes["bounds_used"] = {k: v.tolist() for k, v in b.items()}
     notes["infeasibility"] = (
         "For every Q, gain and sigma: observer margin <= g_{n-1}^2/(2+iota) - K "
@@ -892,11 +1091,19 @@ def certify(controller, plant, *, bounds=None, lambda0=0.5, W0=None, optimise_Q=
 
 
 def _entry(name, k, margin, applicable):
-    e = {"name": name, "k": k + 1, "margin": margin, "holds": bool(margin > 0), "applicable": applicable,
-         "note": ""}
+    e = {
+        "name": name,
+        "k": k + 1,
+        "margin": margin,
+        "holds": bool(margin > 0),
+        "applicable": applicable,
+        "note": "",
+    }
     if not applicable:
-        e["note"] = ("step has no unknown part (omega = gamma = lambda = 0, no network): its estimation "
-                     "error is identically zero; not applicable")
+        e["note"] = (
+            "step has no unknown part (omega = gamma = lambda = 0, no network): its estimation "
+            "error is identically zero; not applicable"
+        )
     return e
 
 
@@ -909,7 +1116,11 @@ def _sigma_check(args, known, iota, sigma, omega_bar, best, hurwitz, steps):
         "gains), and at fixed Q the margin depends on sigma (Q = I at sigma is Q = I/sigma at 1)."
     )
     if not hurwitz:
-        return {"value": None, "max_rel_diff": None, "note": note + " Not checked: A not Hurwitz."}
+        return {
+            "value": None,
+            "max_rel_diff": None,
+            "note": note + " Not checked: A not Hurwitz.",
+        }
     t = 2.0 * sigma
     kappa, eta, iota_pq, gamma, lam, omega, l_coeff, delta, _, g_bar = args
     l2 = jnp.asarray(l_coeff) * t / sigma
@@ -919,13 +1130,39 @@ def _sigma_check(args, known, iota, sigma, omega_bar, best, hurwitz, steps):
     if best is not None:
         try:
             factors.append(np.linalg.cholesky(best["Q"]))
-        except np.linalg.LinAlgError:  # best Q numerically singular: check at Q = I only
+        except (
+            np.linalg.LinAlgError
+        ):  # best Q numerically singular: check at Q = I only
             pass
     for Qc in factors:
-        m1 = margins(kappa, eta, iota_pq, gamma, lam, omega, l_coeff, delta, sigma, g_bar,
-                     Q_chol=Qc, known=jnp.asarray(known))
-        m2 = margins(kappa, eta, iota_pq, gamma, lam, omega, l2, delta, t, g_bar,
-                     Q_chol=Qc * math.sqrt(t / sigma), known=jnp.asarray(known))
+        m1 = margins(
+            kappa,
+            eta,
+            iota_pq,
+            gamma,
+            lam,
+            omega,
+            l_coeff,
+            delta,
+            sigma,
+            g_bar,
+            Q_chol=Qc,
+            known=jnp.asarray(known),
+        )
+        m2 = margins(
+            kappa,
+            eta,
+            iota_pq,
+            gamma,
+            lam,
+            omega,
+            l2,
+            delta,
+            t,
+            g_bar,
+            Q_chol=Qc * math.sqrt(t / sigma),
+            known=jnp.asarray(known),
+        )
         a, b = float(m1["observer"]), float(m2["observer"])
         diffs.append(abs(a - b) / max(abs(a), abs(b), 1e-300))
     if best is not None:
@@ -942,15 +1179,22 @@ def _rescaled(m, sigma, iota, omega_bar, search, hurwitz, rescale, g, n):
     if not rescale:
         return {"done": False, "explanation": expl}
     if not hurwitz:
-        return {"done": False, "explanation": expl + " Not searched: A is not Hurwitz (eigenvalues are "
-                "invariant under rescaling, so no scaling helps)."}
+        return {
+            "done": False,
+            "explanation": expl + " Not searched: A is not Hurwitz (eigenvalues are "
+            "invariant under rescaling, so no scaling helps).",
+        }
     r = search["rescaled"]
     s = r["scaling"]
     l = np.asarray(g["l_coeff"], float) * float(g["delta"]) ** np.arange(1, n + 1)
     eig = np.asarray(m["eigenvalues"])
     a = -float(np.max(eig.real))
     spectral = a**2 / (sigma**2 * (2 + iota))
-    ub = (0.0 if omega_bar**2 >= 1.0 / (2.0 + iota) else spectral) - 2 * omega_bar**2 - omega_bar**4
+    ub = (
+        (0.0 if omega_bar**2 >= 1.0 / (2.0 + iota) else spectral)
+        - 2 * omega_bar**2
+        - omega_bar**4
+    )
     return {
         "done": True,
         "scaling": s.tolist(),
@@ -975,28 +1219,42 @@ def format_table(cert: Certificate) -> str:
         x = float(x)
         return f"{x:.6g}" if math.isfinite(x) else ("-inf" if x < 0 else "inf")
 
-    lines = [f"A of (25) Hurwitz: {cert.hurwitz}; eigenvalues: "
-             + ", ".join(f"{z.real:.6g}{z.imag:+.6g}j" for z in np.asarray(cert.eigenvalues))]
+    lines = [
+        f"A of (25) Hurwitz: {cert.hurwitz}; eigenvalues: "
+        + ", ".join(f"{z.real:.6g}{z.imag:+.6g}j" for z in np.asarray(cert.eigenvalues))
+    ]
     lines.append(f"{'condition':<12} {'k':>3} {'margin':>16} {'holds':>6}  note")
     for c in cert.conditions:
         k = "-" if c["k"] is None else str(c["k"])
         holds = str(c["holds"]) + ("" if c["applicable"] else "*")
-        lines.append(f"{c['name']:<12} {k:>3} {num(c['margin']):>16} {holds:>6}  {c.get('note', '')}")
+        lines.append(
+            f"{c['name']:<12} {k:>3} {num(c['margin']):>16} {holds:>6}  {c.get('note', '')}"
+        )
     lines.append("(* not applicable, excluded from all_hold)")
-    lines.append(f"observer margin at Q = I: {num(cert.observer_margin_identity_Q)}; at best Q: "
-                 f"{num(cert.observer_margin_best_Q)}; upper bound over all Q: "
-                 f"{num(cert.observer_margin_upper_bound)}")
-    lines.append(f"sigma cancels: {cert.sigma_cancels.get('value')} "
-                 f"(max rel. diff {num(cert.sigma_cancels.get('max_rel_diff'))})")
+    lines.append(
+        f"observer margin at Q = I: {num(cert.observer_margin_identity_Q)}; at best Q: "
+        f"{num(cert.observer_margin_best_Q)}; upper bound over all Q: "
+        f"{num(cert.observer_margin_upper_bound)}"
+    )
+    lines.append(
+        f"sigma cancels: {cert.sigma_cancels.get('value')} "
+        f"(max rel. diff {num(cert.sigma_cancels.get('max_rel_diff'))})"
+    )
     lines.append(f"all (72) hold: {cert.all_hold}")
-    lines.append(f"Gamma1 = {num(cert.Gamma1)}, Gamma2 = {num(cert.Gamma2)}, C = {num(cert.C)}")
-    lines.append(f"T_c - t0 <= {num(cert.Tc_bound)}  ({cert.notes.get('Tc_bound', '')})")
+    lines.append(
+        f"Gamma1 = {num(cert.Gamma1)}, Gamma2 = {num(cert.Gamma2)}, C = {num(cert.C)}"
+    )
+    lines.append(
+        f"T_c - t0 <= {num(cert.Tc_bound)}  ({cert.notes.get('Tc_bound', '')})"
+    )
     lines.append(f"lim W_n <= {num(cert.W_bound)}  ({cert.notes.get('W_bound', '')})")
     r = cert.rescaled
     if r.get("done"):
-        lines.append(f"rescaled: s = {[float(f'{v:.4g}') for v in r['scaling']]}, observer margin "
-                     f"{num(r['observer_margin'])} (holds: {r['holds']}); bound over any scaling "
-                     f"{num(r['upper_bound_any_scaling'])}")
+        lines.append(
+            f"rescaled: s = {[float(f'{v:.4g}') for v in r['scaling']]}, observer margin "
+            f"{num(r['observer_margin'])} (holds: {r['holds']}); bound over any scaling "
+            f"{num(r['upper_bound_any_scaling'])}"
+        )
     lines.append("assumptions:")
     lines += [f"  - {a}" for a in cert.assumptions]
     return "\n".join(lines)
