@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import numpy as np
+
 
 def cmd_reproduce(args) -> int:
     from ._cli import _solver_from
@@ -23,6 +25,87 @@ def cmd_reproduce(args) -> int:
     return 0
 
 
+def cmd_sweep(args) -> int:
+    from ._cli import CLIError, _atomic_write, _setup, _solver_from
+    from ._closed_loop import check_horizon
+    from ._metrics import METRIC_NAMES, RESULT_CODES
+    from ._sweep import grid, parse_range, random_samples, sweep
+
+    if not args.param:
+        raise CLIError("give at least one --param name=lo:hi:count")
+    if not str(args.out).endswith(".npz"):
+        raise CLIError(f"--out must end in .npz; got {args.out!r}")
+    if args.metric not in METRIC_NAMES or args.metric == "success":
+        raise CLIError(f"--metric must be one of {[m for m in METRIC_NAMES if m != 'success']}; got {args.metric!r}")
+    if args.top <= 0:
+        raise CLIError(f"--top must be positive; got {args.top}")
+    t1 = check_horizon(args.t1)
+    plant, controller, ref = _setup(args)
+    ranges = [parse_range(t) for t in args.param]
+    names = [r[0] for r in ranges]
+    if len(set(names)) != len(names):
+        raise CLIError(f"a parameter is given twice: {names}")
+    if args.random is not None:
+        if args.random <= 0:
+            raise CLIError(f"--random must be a positive count; got {args.random}")
+        params = random_samples({n: (lo, hi) for n, lo, hi, _ in ranges}, args.random, args.seed, log=args.log)
+    else:
+        params = grid({n: (lo, hi, c) for n, lo, hi, c in ranges}, log=args.log)
+    res = sweep(plant, controller, params, ref, t1, solver=_solver_from(args), chunk_size=args.chunk_size)
+    res.meta["preset"] = args.preset
+    _atomic_write(args.out, res.save, ".npz")
+    ok = int(np.sum(res.result == 0))
+    print(f"{res.n} configurations of {controller.name!r} on preset {args.preset!r}: {ok} succeeded")
+    for code in sorted(set(res.result.tolist()) - {0}):
+        print(f"  {int(np.sum(res.result == code))} x code {code}: {RESULT_CODES[code]}")
+    print(f"best {args.top} by {args.metric}:")
+    cols = names + [m for m in METRIC_NAMES if m != "success"]
+    print("  " + " ".join(f"{c:>14s}" for c in cols))
+    for row in res.best(args.metric, args.top):
+        print("  " + " ".join(f"{row[c]:14.4g}" for c in cols))
+    if res.margins:
+        print("(72) margins per configuration saved as margin_* arrays")
+    m = res.meta
+    print(f"(solver {m['solver']}; t1={t1:g} s; steady window {m['steady_window']}; metrics on a "
+          f"{m['metric_dt']:g} s grid; chunks of {m['chunk_size']} on {len(m['devices'])} device(s); "
+          f"{m['wall_time_s']:.1f} s wall incl. compile)")
+    if args.plot:
+        from ._plot import fig_sweep
+
+        fig = fig_sweep(res, args.metric)
+        _atomic_write(args.plot, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), ".png")
+        print(f"wrote {args.plot}")
+    print(f"wrote {args.out}")
+    return 0
+
+
+def cmd_certify(args) -> int:
+    import json
+
+    from ._certificate import certify, format_table
+    from ._cli import CLIError, _atomic_write, _setup
+
+    if not args.controller.startswith("proposed"):
+        raise CLIError(f"the certificate (72) is for the proposed controller; got --controller {args.controller!r}")
+    plant, controller, _ = _setup(args)
+    bounds = None
+    if args.bounds:
+        from ._presets import load_json_object
+
+        bounds = load_json_object(args.bounds, "bounds")
+    if not (0 < args.lambda0 < 1):
+        raise CLIError(f"--lambda0 must be in (0, 1); got {args.lambda0}")
+    cert = certify(controller, plant, bounds=bounds, lambda0=args.lambda0)
+    print(f"Stability certificate (72) for {controller.name!r} on preset {args.preset!r}")
+    print(format_table(cert))
+    if args.json:
+        d = cert.to_dict()
+        d.update(preset=args.preset, controller=args.controller, gains=controller.gains())
+        _atomic_write(args.json, lambda tmp: open(tmp, "w").write(json.dumps(d, indent=2)), ".json")
+        print(f"wrote {args.json}")
+    return 0
+
+
 def register(sub, add_common, add_solver):
     from ._reproduce import DEFAULT_T1
 
@@ -33,3 +116,25 @@ def register(sub, add_common, add_solver):
     p.add_argument("--t1", type=float, default=DEFAULT_T1, help=f"horizon [s] (default {DEFAULT_T1:g})")
     p.add_argument("--no-figures", action="store_true", help="metrics only")
     p.set_defaults(func=cmd_reproduce)
+
+    p = sub.add_parser("sweep", help="batched gain / parameter sweep in one compiled call")
+    add_common(p)
+    add_solver(p)
+    p.add_argument("--param", action="append", default=[], help="name=lo:hi:count (repeatable)")
+    p.add_argument("--log", action="store_true", help="log-spaced grid / log-uniform samples")
+    p.add_argument("--random", type=int, default=None, help="N random samples in the box instead of a grid")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--t1", type=float, default=2.0)
+    p.add_argument("--chunk-size", type=int, default=64)
+    p.add_argument("--metric", default="rms_error_steady", help="metric to rank by")
+    p.add_argument("--top", type=int, default=5)
+    p.add_argument("--out", required=True)
+    p.add_argument("--plot", default=None, help="heatmap PNG (first two parameters)")
+    p.set_defaults(func=cmd_sweep)
+
+    p = sub.add_parser("certify", help="stability conditions (72), Gamma1, Gamma2, C (69), Tc (70), bound (71)")
+    add_common(p)
+    p.add_argument("--bounds", default=None, help="JSON of the bounds the paper leaves unknown (see docs)")
+    p.add_argument("--lambda0", type=float, default=0.5)
+    p.add_argument("--json", default=None)
+    p.set_defaults(func=cmd_certify)

@@ -18,8 +18,9 @@ LABELS = {
     "bsc": "BSC (full state)",
     "proposed": "proposed (as printed)",
     "proposed-limited": "proposed (limited virtual controls)",
+    "proposed-revised": "proposed (limited, step-3 width 125 N)",
 }
-COLORS = {"pid": "tab:green", "bsc": "tab:blue", "proposed": "tab:red", "proposed-limited": "tab:orange"}
+COLORS = {"pid": "tab:green", "bsc": "tab:blue", "proposed": "tab:red", "proposed-limited": "tab:orange", "proposed-revised": "tab:purple"}
 
 
 def _label(name, preset):
@@ -175,5 +176,49 @@ def fig_approximation(sim, name, preset):
         ax.legend(fontsize=7)
     axes[0].set_title(f"Approximation of the unknown dynamics (cf. Fig. 9) - {_label(name, preset)}")
     axes[-1].set_xlabel("time [s]")
+    fig.tight_layout()
+    return fig
+
+
+def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "observer"):
+    """Heatmap of a metric over the first two swept parameters (failures hatched),
+    with the zero level of a (72) margin overlaid when it is available."""
+    names = list(res.params)
+    val = np.log10(np.where(np.isfinite(res.metrics[metric]), res.metrics[metric], np.nan))
+    fig, ax = plt.subplots(figsize=(7, 5))
+    if len(names) == 1:
+        x = res.params[names[0]]
+        ax.semilogy(x, res.metrics[metric], "o-")
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(f"{metric} [m]")
+    else:
+        xs, ys = np.unique(res.params[names[0]]), np.unique(res.params[names[1]])
+        if len(xs) * len(ys) == res.n:
+            Z = np.full((len(ys), len(xs)), np.nan)
+            ix = np.searchsorted(xs, res.params[names[0]])
+            iy = np.searchsorted(ys, res.params[names[1]])
+            Z[iy, ix] = val
+            im = ax.pcolormesh(xs, ys, Z, shading="nearest", cmap="viridis")
+            failed = np.zeros_like(Z, dtype=bool)
+            failed[iy, ix] = res.result != 0
+            if failed.any():
+                ax.contourf(xs, ys, failed.astype(float), levels=[0.5, 1.5], hatches=["xx"], colors="none")
+            mk = f"{margin}" if margin else None
+            if mk and mk in res.margins and np.ndim(res.margins[mk]) == 1:
+                M = np.full_like(Z, np.nan)
+                M[iy, ix] = res.margins[mk]
+                if np.nanmin(M) < 0 < np.nanmax(M):
+                    ax.contour(xs, ys, M, levels=[0.0], colors="w", linewidths=1.5)
+                ax.set_title(f"log10 {metric} [m]; (72) {mk} margin in [{np.nanmin(M):.3g}, {np.nanmax(M):.3g}]", fontsize=9)
+            else:
+                ax.set_title(f"log10 {metric} [m] (hatched: failed)", fontsize=9)
+        else:
+            im = ax.scatter(res.params[names[0]], res.params[names[1]], c=val, cmap="viridis")
+            bad = res.result != 0
+            ax.scatter(res.params[names[0]][bad], res.params[names[1]][bad], marker="x", c="r", label="failed")
+            ax.set_title(f"log10 {metric} [m]", fontsize=9)
+        fig.colorbar(im, ax=ax)
+        ax.set_xlabel(names[0])
+        ax.set_ylabel(names[1])
     fig.tight_layout()
     return fig

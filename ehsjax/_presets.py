@@ -6,7 +6,8 @@ import json
 import math
 from pathlib import Path
 
-from ._controller import PID, Backstepping, paper_proposed
+from ._controller import PID, Backstepping, paper_bases, paper_proposed
+from ._rbf import GaussianRBF
 from ._plant import ehs_preset
 
 CONTROLLER_NOTES = {
@@ -17,8 +18,14 @@ CONTROLLER_NOTES = {
         "the proposed controller with the virtual controls limited before the command filters "
         "(|x2d| <= 1 m/s, |x3d| <= (Ps - Pt) A1), compensation (38) still driven by the unlimited values"
     ),
+    "proposed-revised": (
+        "proposed-limited with the step-3 basis width 125 N instead of 20 N (half the 250 N centre spacing), "
+        "so that the slope of 0.5 theta3 phi3^T phi3 in xhat3 (about 0.3 theta3/mu3) stays far below the "
+        "observer bandwidth delta"
+    ),
 }
 CONTROLLERS = tuple(CONTROLLER_NOTES)
+REVISED_WIDTH3 = 125.0
 
 
 def force_limit(plant) -> float:
@@ -38,7 +45,11 @@ def make_controller(name: str, plant=None, gains: dict | None = None):
         c = paper_proposed()
     else:
         plant = ehs_preset("paper") if plant is None else plant
-        c = paper_proposed(vlimit=(1.0, force_limit(plant)))
+        kw = {}
+        if name == "proposed-revised":
+            b = paper_bases()
+            kw["bases"] = (b[0], b[1], GaussianRBF(b[2].inputs, b[2].centres, REVISED_WIDTH3))
+        c = paper_proposed(vlimit=(1.0, force_limit(plant)), **kw)
     if gains:
         c = c.with_gains(gains)
     return c
@@ -68,6 +79,8 @@ def load_gains(path: str | Path) -> dict:
         d = d["gains"]
     for k, v in d.items():
         if k == "iota":
+            continue
+        if k.startswith("vlimit") and v == math.inf:  # "no limit"
             continue
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
             raise ValueError(f"gain {k!r} in {str(path)!r} must be a finite number; got {v!r}")

@@ -21,13 +21,14 @@ PAPER_TEXT = {
     "bsc": "+-2.5e-5 m",
     "proposed": '"nearly similar" to BSC',
     "proposed-limited": "(variant, not in the paper)",
+    "proposed-revised": "(variant, not in the paper)",
 }
 DEFAULT_T1 = 6.0
 
 
 def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1, gains: dict | None = None,
                   plant_overrides: dict | None = None, reference=None, solver=DEFAULT_SOLVER, figures: bool = True,
-                  controllers=("pid", "bsc", "proposed", "proposed-limited"), log=print) -> dict:
+                  controllers=("pid", "bsc", "proposed", "proposed-limited", "proposed-revised"), log=print) -> dict:
     """Run the comparison of Section 5, write `metrics.json` and figures into `out`.
 
     `gains` (a gains file's contents) apply to the proposed controllers (both

@@ -73,8 +73,10 @@ def test_new_gains_do_not_recompile(plant):
 
 
 def test_literal_proposed_diverges_and_is_flagged(plant):
-    s = ej.simulate(plant, ej.paper_proposed(), t1=1.0)
-    assert s.result == 1 and not s.metrics["success"]
+    # It leaves the stroke at t ~ 0.028 s (code 1) after ~2e6 ever smaller steps; with
+    # a 0.05 s horizon the step budget (62 500) runs out first (code 2). Either is a flag.
+    s = ej.simulate(plant, ej.paper_proposed(), t1=0.05)
+    assert s.result in (1, 2) and not s.metrics["success"]
     assert s.metrics["max_abs_error_steady"] == np.inf  # flagged, never NaN
 
 

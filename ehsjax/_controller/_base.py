@@ -95,7 +95,7 @@ class AbstractController(eqx.Module):
                 continue
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ValueError(f"gain {key!r} must be a number; got {value!r}")
-            if not math.isfinite(value):
+            if not math.isfinite(value) and not (key.startswith("vlimit") and value == math.inf):
                 raise ValueError(f"gain {key!r} must be finite; got {value!r}")
             if key in self.scalar_gains:
                 new = eqx.tree_at(lambda c, f=key: getattr(c, f), new, jnp.asarray(float(value)))
