@@ -106,6 +106,68 @@ def cmd_certify(args) -> int:
     return 0
 
 
+def cmd_tune(args) -> int:
+    import json
+
+    from ._certificate import certify
+    from ._cli import CLIError, _atomic_write, _setup, _solver_from
+    from ._closed_loop import check_horizon
+    from ._tune import CostWeights, evaluate_generalisation, format_evaluation, tune
+
+    if not str(args.out).endswith(".json"):
+        raise CLIError(f"--out must end in .json; got {args.out!r}")
+    if args.steps <= 0:
+        raise CLIError(f"--steps must be positive; got {args.steps}")
+    if args.starts <= 0:
+        raise CLIError(f"--starts must be positive; got {args.starts}")
+    t1 = check_horizon(args.t1)
+    plant, controller, ref = _setup(args)
+    names = [n.strip() for n in args.params.split(",") if n.strip()]
+    solver = _solver_from(args)
+    weights = CostWeights(tracking=1.0, effort=args.w_effort, chattering=args.w_chattering, margin=args.w_margin)
+    print(f"ehsjax tune: {controller.name!r} on preset {args.preset!r}, tuning {names}, t1 = {t1:g} s, "
+          f"{args.steps} steps x {args.starts} start(s)")
+    res = tune(plant, controller, names, ref, t1, steps=args.steps, starts=args.starts, seed=args.seed,
+               learning_rate=args.lr, weights=weights, solver=solver)
+    tuned = controller.with_gains(res.best_gains)
+    cert0 = certify(controller, plant, rescale=False)
+    cert1 = certify(tuned, plant, rescale=False)
+    print()
+    print("tuned gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in res.best_gains.items()))
+    print(f"box conditions of (72) (kappa_k > 1, 2 omega_k - 7 - iota > 0, lambda_k > 0): "
+          f"{'kept' if all(c['holds'] for c in cert1.to_dict()['conditions'] if c['name'] != 'observer' and c.get('applicable', True)) else 'VIOLATED'}")
+    m0, m1 = cert0.to_dict()["observer_margin_best_Q"], cert1.to_dict()["observer_margin_best_Q"]
+    print(f"observer condition of (72): best-Q margin {m0:.4g} (initial) -> {m1:.4g} (tuned): "
+          f"{'holds' if m1 is not None and m1 > 0 else 'does NOT hold'}"
+          + ("" if m1 is not None and m1 > 0 else " (it cannot, see `ehsjax certify`: (72) is structurally infeasible)"))
+    ev = None
+    if not args.no_evaluate:
+        print("\ngeneralisation (steady RMS error):")
+        ev = evaluate_generalisation(plant, controller, tuned, t1, solver=solver)
+        print(format_evaluation(ev))
+    doc = {
+        "controller": args.controller,
+        "preset": args.preset,
+        "gains": res.best_gains,
+        "initial_gains": {n: float(v) for n, v in zip(res.names, res.initial[0], strict=True)},
+        "certificate": {"initial_observer_margin_best_Q": m0, "tuned_observer_margin_best_Q": m1,
+                        "all_hold": cert1.to_dict()["all_hold"]},
+        "meta": res.meta,
+        "history": {k: np.asarray(v).tolist() for k, v in res.history.items()},
+        "evaluation": ev,
+        "usage": f"ehsjax simulate --controller {args.controller} --gains {args.out} --out run.npz",
+    }
+    _atomic_write(args.out, lambda tmp: open(tmp, "w").write(json.dumps(doc, indent=2)), ".json")
+    print(f"wrote {args.out} (a gains file: {doc['usage']})")
+    if args.plot:
+        from ._plot import fig_tune_history
+
+        fig = fig_tune_history(res)
+        _atomic_write(args.plot, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), ".png")
+        print(f"wrote {args.plot}")
+    return 0
+
+
 def register(sub, add_common, add_solver):
     from ._reproduce import DEFAULT_T1
 
@@ -138,3 +200,23 @@ def register(sub, add_common, add_solver):
     p.add_argument("--lambda0", type=float, default=0.5)
     p.add_argument("--json", default=None)
     p.set_defaults(func=cmd_certify)
+
+    from ._tune import DEFAULT_PARAMS
+
+    p = sub.add_parser("tune", help="gradient-based gain tuning through the rollout, against (72)")
+    add_common(p)
+    p.set_defaults(controller="proposed-revised")
+    add_solver(p)
+    p.add_argument("--params", default=",".join(DEFAULT_PARAMS), help="comma-separated gain names")
+    p.add_argument("--steps", type=int, default=15)
+    p.add_argument("--t1", type=float, default=2.0)
+    p.add_argument("--starts", type=int, default=1)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--lr", type=float, default=0.1, help="Adam learning rate on log-gains")
+    p.add_argument("--w-effort", type=float, default=0.0)
+    p.add_argument("--w-chattering", type=float, default=0.01)
+    p.add_argument("--w-margin", type=float, default=1.0)
+    p.add_argument("--no-evaluate", action="store_true", help="skip the held-out / perturbed-plant table")
+    p.add_argument("--out", required=True)
+    p.add_argument("--plot", default=None)
+    p.set_defaults(func=cmd_tune)

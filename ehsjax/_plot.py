@@ -222,3 +222,22 @@ def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "obser
         ax.set_ylabel(names[1])
     fig.tight_layout()
     return fig
+
+
+def fig_tune_history(res):
+    """Cost, steady RMS error and observer-margin ceiling per iteration, per start."""
+    h = res.history
+    fig, axes = plt.subplots(3, 1, figsize=(7, 7), sharex=True)
+    it = np.arange(h["cost"].shape[0])
+    for k in range(h["cost"].shape[1]):
+        axes[0].plot(it, h["cost"][:, k], marker=".", label=f"start {k}")
+        axes[1].semilogy(it, h["rms_error_steady"][:, k], marker=".")
+        axes[2].plot(it, h["observer_margin_ceiling"][:, k], marker=".")
+    axes[0].set_ylabel("cost [-]")
+    axes[1].set_ylabel("steady RMS error [m]")
+    axes[2].set_ylabel("observer margin\nceiling (72) [-]")
+    axes[2].set_xlabel("iteration")
+    axes[0].legend(fontsize=7)
+    axes[0].set_title(f"Tuning {', '.join(res.names)} ({res.meta['controller']})", fontsize=9)
+    fig.tight_layout()
+    return fig
