@@ -184,7 +184,8 @@ def tune(
     if not bool(ok0[0]):
         raise ValueError("the initial gains give a rollout that does not finish (diverges or exhausts the step budget); "
                          "tuning needs a working starting point")
-    norms = (float(tr0[0]), max(float(ef0[0]), 1e-300), max(float(ch0[0]), 1e-300), abs(float(ceil0[0])))
+    norms = (float(tr0[0]), max(float(ef0[0]), 1e-300), max(float(ch0[0]), 1e-300),
+             max(abs(float(ceil0[0])), 1e-300))
 
     def cost_fn(w):
         tr, ef, ch, rms, ceiling, ok = evaluate(w)
