@@ -95,14 +95,16 @@ class Solver(eqx.Module):
         return solver, ctrl
 
 
-# The default, chosen by measurement (benchmarks/solver_choice.py, tests/test_solver.py):
-# adaptive Tsit5 at rtol 1e-9 / atol 1e-11 keeps the position within 1e-8 m of a
-# Dopri8 rtol-1e-12 reference for the PID, BSC and proposed loops on the EHS.
+# The default, chosen by measurement (benchmarks/solver_choice.py, tests/test_closed_loop.py):
+# adaptive Tsit5 at rtol 1e-9 / atol 1e-11 keeps the position error signal within
+# 1e-8 m of a much tighter solve for the PID (1.2e-9 m) and BSC loops on the EHS,
+# at 5e3 (PID) to 1.2e5 (BSC) steps per simulated second.
 # Fixed steps were rejected: at 1e-5 s the BSC transient (|u| up to 6e4 V against
 # near-saturated chamber pressures) is numerically unstable.
 DEFAULT_SOLVER = Solver("tsit5", dt=1e-7, rtol=1e-9, atol=1e-11)
-# A very tight reference for checks.
-REFERENCE_SOLVER = Solver("dopri8", dt=1e-7, rtol=1e-11, atol=1e-13, dtmax=2e-5)
+# A very tight reference for checks (Dopri8 at rtol 1e-12 exhausts even 1e6 steps on
+# the BSC's stiff first 20 ms; Tsit5 at 1e-11 converges, see benchmarks/solver_choice.py).
+REFERENCE_SOLVER = Solver("tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000)
 
 
 class Bounds(eqx.Module):

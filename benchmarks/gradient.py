@@ -1,0 +1,90 @@
+"""Cost of a gradient through the rollout against a forward rollout.
+
+    python benchmarks/gradient.py [--batch 4] [--t1 1.0] [--controller proposed-revised] --json OUT
+
+Times (compile apart from run) the forward cost and the forward+gradient of the
+tuning cost with respect to kappa1..3, omega2..3, gamma2..3, vmapped over a batch of
+gain sets; reports the ratio, the peak resident memory of the process, and the
+agreement of the gradient with central finite differences (relative sensitivities).
+"""
+
+import argparse
+import json
+import resource
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import ehsjax as ej
+from ehsjax._closed_loop import metric_grid
+from ehsjax._presets import make_controller
+from ehsjax._sweep import resolve
+from ehsjax._tune import DEFAULT_PARAMS, rollout_terms
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--batch", type=int, default=4)
+    ap.add_argument("--t1", type=float, default=1.0)
+    ap.add_argument("--controller", default="proposed-revised")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    plant = ej.ehs_preset("paper")
+    c = make_controller(a.controller, plant)
+    names = list(DEFAULT_PARAMS)
+    spec = tuple(resolve(plant, c, names))
+    ts = jnp.asarray(metric_grid(a.t1, 5e-4))
+    ref = ej.paper_reference()
+    g = c.gains()
+    v0 = jnp.array([g[n] for n in names])
+    rng = np.random.default_rng(0)
+    vs = jnp.asarray(np.asarray(v0) * rng.uniform(0.9, 1.1, size=(a.batch, len(names))))
+
+    def cost(v):
+        tr, *_ = rollout_terms(plant, c, spec, v, ref, a.t1, ts, ej.DEFAULT_SOLVER, (a.t1 / 2, a.t1))
+        return jnp.log(tr)
+
+    fwd = jax.jit(jax.vmap(cost))
+    grad = jax.jit(jax.vmap(jax.value_and_grad(cost)))
+
+    def timed(f, x):
+        t0 = time.perf_counter()
+        jax.block_until_ready(f(x))
+        first = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(f(x))
+        return first, time.perf_counter() - t0, out
+
+    f_first, f_warm, _ = timed(fwd, vs)
+    g_first, g_warm, (val, gr) = timed(grad, vs)
+    f1 = jax.jit(cost)
+    fd = []
+    for i in range(len(names)):
+        h = 1e-3 * float(v0[i])
+        e = jnp.zeros(len(names)).at[i].set(h)
+        fd.append(float((f1(v0 + e) - f1(v0 - e)) / (2 * h)))
+    g0 = np.asarray(jax.jit(jax.grad(cost))(v0))
+    sens_ad = g0 * np.asarray(v0)
+    sens_fd = np.asarray(fd) * np.asarray(v0)
+    out = {
+        "controller": a.controller, "batch": a.batch, "t1": a.t1, "params": names,
+        "solver": ej.DEFAULT_SOLVER.describe(), "adjoint": "diffrax RecursiveCheckpointAdjoint",
+        "forward_compile_s": f_first - f_warm, "forward_run_s": f_warm,
+        "grad_compile_s": g_first - g_warm, "forward_plus_grad_run_s": g_warm,
+        "grad_over_forward": g_warm / f_warm,
+        "peak_rss_gib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 2**20,
+        "relative_sensitivity_ad": sens_ad.tolist(), "relative_sensitivity_fd": sens_fd.tolist(),
+        "max_abs_sensitivity_diff": float(np.max(np.abs(sens_ad - sens_fd))),
+        "all_finite": bool(np.all(np.isfinite(np.asarray(gr)))),
+        "device": str(jax.devices()[0]),
+    }
+    print(json.dumps(out, indent=2))
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=2)
+
+
+if __name__ == "__main__":
+    main()
