@@ -125,7 +125,7 @@ def cmd_tune(args) -> int:
     names = [n.strip() for n in args.params.split(",") if n.strip()]
     solver = _solver_from(args)
     weights = CostWeights(tracking=1.0, effort=args.w_effort, chattering=args.w_chattering, margin=args.w_margin)
-    print(f"ehsjax tune: {controller.name!r} on preset {args.preset!r}, tuning {names}, t1 = {t1:g} s, "
+    print(f"ehsjax tune: {args.controller!r} on preset {args.preset!r}, tuning {names}, t1 = {t1:g} s, "
           f"{args.steps} steps x {args.starts} start(s)")
     res = tune(plant, controller, names, ref, t1, steps=args.steps, starts=args.starts, seed=args.seed,
                learning_rate=args.lr, weights=weights, solver=solver)

@@ -1,0 +1,99 @@
+"""The command line: outputs, and bad input -> exit code 2 before anything is compiled."""
+
+import json
+
+import numpy as np
+import pytest
+
+from ehsjax._cli import main
+
+
+def test_simulate_writes_the_documented_npz(tmp_path, capsys):
+    out = tmp_path / "pid.npz"
+    assert main(["simulate", "--controller", "pid", "--preset", "paper", "--t1", "0.3", "--out", str(out)]) == 0
+    d = np.load(out)
+    for key in ("t", "x", "u", "x1d", "meta"):
+        assert key in d
+    assert d["x"].shape == (d["t"].shape[0], 4)
+    meta = json.loads(str(d["meta"]))
+    for key in ("preset", "plant_parameters", "x0", "controller", "gains", "solver", "metrics"):
+        assert key in meta
+    for sym in ("L", "A1", "A2", "m", "b1", "b2", "b3", "Fext", "beta", "V10", "V20", "kt", "Ps", "Pt", "Ct"):
+        assert sym in meta["plant_parameters"]
+    printed = capsys.readouterr().out
+    assert "max_abs_error_steady" in printed and "solver tsit5" in printed
+
+
+def test_simulate_proposed_saves_estimates(tmp_path):
+    out = tmp_path / "p.npz"
+    assert main(["simulate", "--controller", "proposed-revised", "--t1", "0.05", "--out", str(out)]) == 0
+    d = np.load(out)
+    for key in ("xhat", "theta_hat", "phi_hat", "positive_part", "f2_true", "f3_true", "lumped_true"):
+        assert key in d, key
+    assert d["xhat"].shape == (d["t"].shape[0], 3)
+
+
+def _write(tmp_path, name, text):
+    p = tmp_path / name
+    p.write_text(text)
+    return str(p)
+
+
+@pytest.mark.parametrize(
+    "extra, word",
+    [
+        (["--preset", "nope"], "nope"),
+        (["--controller", "lqr"], "lqr"),
+        (["--t1", "0"], "t1"),
+        (["--t1", "-2"], "t1"),
+    ],
+)
+def test_bad_simulate_input_exit_2(tmp_path, capsys, extra, word):
+    out = tmp_path / "x.npz"
+    argv = ["simulate", "--controller", "pid", "--t1", "0.2", "--out", str(out)] + extra
+    assert main(argv) == 2
+    assert word in capsys.readouterr().err
+    assert not out.exists()
+
+
+def test_bad_files_exit_2(tmp_path, capsys):
+    out = tmp_path / "x.npz"
+    cases = [
+        ("--gains", _write(tmp_path, "g1.json", '{"kappa9": 1.0}'), "kappa9"),
+        ("--gains", _write(tmp_path, "g2.json", '{"Kp": "big"}'), "Kp"),
+        ("--gains", _write(tmp_path, "g3.json", "{not json"), "JSON"),
+        ("--plant", _write(tmp_path, "p1.json", '{"m": 0.0}'), "m"),
+        ("--plant", _write(tmp_path, "p2.json", '{"beta": -1}'), "beta"),
+        ("--plant", _write(tmp_path, "p3.json", '{"mass": 1}'), "mass"),
+        ("--reference", _write(tmp_path, "r.json", '{"offset": 0.2, "sines": []}'), "sines"),
+        ("--gains", str(tmp_path / "missing.json"), "does not exist"),
+    ]
+    for flag, path, word in cases:
+        assert main(["simulate", "--controller", "pid", "--t1", "0.2", flag, path, "--out", str(out)]) == 2
+        assert word in capsys.readouterr().err, (flag, path)
+        assert not out.exists()
+
+
+def test_bad_iota_in_gains(tmp_path, capsys):
+    g = _write(tmp_path, "g.json", '{"iota": "2/3"}')
+    assert main(["simulate", "--controller", "bsc", "--t1", "0.1", "--gains", g, "--out", str(tmp_path / "o.npz")]) == 2
+    assert "iota" in capsys.readouterr().err
+
+
+def test_sweep_and_certify_bad_input(tmp_path, capsys):
+    assert main(["sweep", "--controller", "pid", "--param", "Kp=10:1:3", "--out", str(tmp_path / "s.npz")]) == 2
+    assert "inverted" in capsys.readouterr().err
+    assert main(["sweep", "--controller", "pid", "--param", "nope=1:2:2", "--out", str(tmp_path / "s.npz")]) == 2
+    assert "nope" in capsys.readouterr().err
+    assert main(["certify", "--controller", "pid"]) == 2
+
+
+def test_certify_json(tmp_path):
+    out = tmp_path / "c.json"
+    assert main(["certify", "--preset", "paper", "--json", str(out)]) == 0
+    d = json.loads(out.read_text())
+    for key in ("hurwitz", "conditions", "observer_margin_identity_Q", "observer_margin_best_Q", "Gamma1",
+                "Gamma2", "C", "Tc_bound", "W_bound", "assumptions"):
+        assert key in d
+    obs = [c for c in d["conditions"] if c["name"] == "observer"]
+    assert len(obs) == 1 and obs[0]["holds"] is False and obs[0]["margin"] < 0
