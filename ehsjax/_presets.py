@@ -23,6 +23,10 @@ CONTROLLER_NOTES = {
         "so that the slope of 0.5 theta3 phi3^T phi3 in xhat3 (about 0.3 theta3/mu3) stays far below the "
         "observer bandwidth delta"
     ),
+    "proposed-weights": (
+        "proposed-revised with the conventional RBFNN: every weight adapted (14 for the EHS) instead of "
+        "the 2 norm estimates"
+    ),
 }
 CONTROLLERS = tuple(CONTROLLER_NOTES)
 REVISED_WIDTH3 = 125.0
@@ -46,7 +50,9 @@ def make_controller(name: str, plant=None, gains: dict | None = None):
     else:
         plant = ehs_preset("paper") if plant is None else plant
         kw = {}
-        if name == "proposed-revised":
+        if name == "proposed-weights":
+            kw["adaptive_law"] = "weights"
+        if name in ("proposed-revised", "proposed-weights"):
             b = paper_bases()
             kw["bases"] = (b[0], b[1], GaussianRBF(b[2].inputs, b[2].centres, REVISED_WIDTH3))
         c = paper_proposed(vlimit=(1.0, force_limit(plant)), **kw)

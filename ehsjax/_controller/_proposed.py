@@ -48,6 +48,12 @@ class Proposed(AbstractController):
       `zeta = 0` (as (38) states), `theta_hat = theta0`.
     - `vlimit`: magnitude limits on the virtual controls before the filters; `inf`
       (the paper's design) by default. See `proposed_limited`.
+
+    `adaptive_law="weights"` replaces the norm estimation by the conventional
+    RBFNN: every weight `Xi_hat_k` adapted (`Xi_hat_k' = gamma_k z_k phi_k -
+    lambda_k Xi_hat_k`, 14 weights for the EHS instead of 2 norms) and the network
+    term `Xi_hat_k^T phi_k` used where the norm law uses `0.5 theta_hat_k phi^T phi`.
+    Initial weights all equal, `sqrt(theta0_k / N_k)`, so `||Xi_hat_k(0)||^2 = theta0_k`.
     """
 
     name: ClassVar[str] = "proposed"
@@ -72,6 +78,7 @@ class Proposed(AbstractController):
     bases: tuple[GaussianRBF | None, ...]
     iota_pq: tuple[int, int] = eqx.field(static=True)
     project_theta: bool = eqx.field(static=True)
+    adaptive_law: str = eqx.field(static=True)
 
     def __init__(
         self,
@@ -90,6 +97,7 @@ class Proposed(AbstractController):
         vlimit=jnp.inf,
         z_eps=1e-9,
         project_theta=True,
+        adaptive_law="norm",
     ):
         kappa = jnp.asarray(kappa, dtype=jnp.float64)
         if kappa.ndim != 1 or kappa.shape[0] < 2:
@@ -113,6 +121,9 @@ class Proposed(AbstractController):
         self.bases = bases
         self.iota_pq = parse_iota(iota)
         self.project_theta = bool(project_theta)
+        if adaptive_law not in ("norm", "weights"):
+            raise ValueError(f"adaptive_law must be 'norm' or 'weights'; got {adaptive_law!r}")
+        self.adaptive_law = adaptive_law
 
     def __check_init__(self):
         n = self.order
@@ -154,12 +165,18 @@ class Proposed(AbstractController):
         n = self.order
         y0 = plant.to_strict_feedback(plant.initial_state())[0]
         xhat = jnp.zeros(n).at[0].set(y0)
-        return {
+        state = {
             "ndso": NDSOState(xhat, -self.omega * xhat),
             "theta": self.theta0,
             "chi": jnp.zeros(n - 1),
             "zeta": jnp.zeros(n),
         }
+        if self.adaptive_law == "weights":
+            state["weights"] = tuple(
+                jnp.zeros(0) if b is None else jnp.full((b.n_nodes,), jnp.sqrt(self.theta0[k] / b.n_nodes))
+                for k, b in enumerate(self.bases)
+            )
+        return state
 
     def _phi_sq(self, v):
         return jnp.stack(
@@ -173,8 +190,14 @@ class Proposed(AbstractController):
         v = xhat.at[0].set(y)  # network inputs (y, xhat_2, ..., xhat_n), eq. (10)
         x1d, dx1d, _ = reference(t)
         g = plant.known_g(y, xhat)
-        phisq = self._phi_sq(v)
-        pp = positive_part(state["theta"], phisq)
+        if self.adaptive_law == "weights":
+            phis = [None if b is None else b(v) for b in self.bases]
+            phisq = jnp.stack([jnp.zeros(()) if p is None else jnp.dot(p, p) for p in phis])
+            pp = jnp.stack([jnp.zeros(()) if p is None else jnp.dot(w, p) for p, w in zip(phis, state["weights"], strict=True)])
+        else:
+            phis = None
+            phisq = self._phi_sq(v)
+            pp = positive_part(state["theta"], phisq)
         gains = self.observer_gains()
         ph = phi_hat(ndso, self.omega)
         drift = pp + gains * (y - xhat[0]) + ph
@@ -182,19 +205,26 @@ class Proposed(AbstractController):
             v, x1d, dx1d, drift, g, lambda numer: g[-1], state["chi"], state["zeta"],
             self.kappa, self.eta, self.iota, self.z_eps, self.tau, self.vlimit,
         )
-        return out, y, g, pp, phisq, gains, ph
+        return out, y, g, pp, phisq, gains, ph, phis
 
     def __call__(self, t, x, state, plant, reference):
-        out, y, g, pp, phisq, gains, _ = self._law(t, x, state, plant, reference)
+        out, y, g, pp, phisq, gains, _, phis = self._law(t, x, state, plant, reference)
         dndso = ndso_rhs(state["ndso"], y, out.u, pp, g, gains, self.omega)
         theta = state["theta"]
         rate = 0.5 * self.gamma * out.z * phisq - self.lam * theta
         if self.project_theta:
             rate = jnp.where((theta <= 0) & (rate < 0), 0.0, rate)
-        return out.u, {"ndso": dndso, "theta": rate, "chi": out.chi_dot, "zeta": out.zeta_dot}
+        dstate = {"ndso": dndso, "theta": rate, "chi": out.chi_dot, "zeta": out.zeta_dot}
+        if self.adaptive_law == "weights":
+            dstate["theta"] = jnp.zeros_like(theta)
+            dstate["weights"] = tuple(
+                jnp.zeros(0) if p is None else self.gamma[k] * out.z[k] * p - self.lam[k] * state["weights"][k]
+                for k, p in enumerate(phis)
+            )
+        return out.u, dstate
 
     def diagnostics(self, t, x, state, plant, reference) -> dict:
-        out, y, g, pp, phisq, gains, ph = self._law(t, x, state, plant, reference)
+        out, y, g, pp, phisq, gains, ph, _ = self._law(t, x, state, plant, reference)
         return {
             "u": out.u,
             "xhat": state["ndso"].xhat,
