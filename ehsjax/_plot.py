@@ -167,10 +167,12 @@ def fig_approximation(sim, name, preset):
     axes = np.atleast_1d(axes)
     ok = _valid(sim)
     units = {1: "m/s$^2$", 2: "N/s"}
+    n = pp.shape[1]
     for ax, k in zip(axes, steps, strict=True):
+        nxt = "u" if k == n - 1 else f"x_{k + 2}"
         ax.plot(sim.t[ok], f[ok, k], "k", lw=1, label=f"true $f_{k + 1}$")
         ax.plot(sim.t[ok], target[ok, k], "g", lw=0.8, alpha=0.7,
-                label=f"true $f_{k + 1} + d_{k + 1} + (g_{k + 1} - g^{{known}}_{k + 1})x_{k + 2}$")
+                label=f"true $f_{k + 1} + d_{k + 1} + (g_{k + 1} - g^{{known}}_{k + 1}){nxt}$")
         ax.plot(sim.t[ok], pp[ok, k] + ph[ok, k], "r-.", lw=1, label="estimate: positive part + $\\hat\\phi$")
         ax.set_ylabel(f"step {k + 1} [{units.get(k, '')}]")
         ax.legend(fontsize=7)

@@ -77,9 +77,14 @@ def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1
         m["num_steps"] = s.stats["num_steps"]
         if "xhat" in s.diagnostics:
             m["max_abs_estimation_error_steady"] = estimation_errors(plant, s, s.meta["steady_window"])
-            if s.result != 0:
-                t_fail = float(s.t_metric[np.argmax(~np.isfinite(s.error_metric))]) if not np.all(np.isfinite(s.error_metric)) else float(t1)
-                m["stopped_at_s"] = t_fail
+        if s.result != 0:
+            ok = np.isfinite(s.error_metric) & np.isfinite(s.u_metric)
+            last = int(np.nonzero(ok)[0][-1]) if ok.any() else 0
+            rows = np.nonzero(np.all(np.isfinite(s.x), axis=1))[0]
+            j = int(rows[-1]) if rows.size else 0
+            m["stopped_at_s"] = float(s.t_metric[last])
+            m["state_at_stop"] = {"t_s": float(s.t[j]), "x_m": float(s.x[j, 0]), "v_m_per_s": float(s.x[j, 1]),
+                                  "max_abs_u_before_stop_V": float(np.max(np.abs(s.u_metric[ok]))) if ok.any() else None}
         metrics["controllers"][name.replace("-", "_")] = m
     (out / "metrics.json").write_text(json.dumps(metrics, indent=2, default=_json_default))
     if figures:
@@ -131,6 +136,10 @@ def format_table(metrics: dict) -> str:
         )
         if not m["success"]:
             rows.append(f"{'':18s} -> {m['result']}" + (f" at t = {m['stopped_at_s']:.3f} s" if "stopped_at_s" in m else ""))
+            st = m.get("state_at_stop")
+            if st:
+                rows.append(f"{'':18s}    last saved state: t = {st['t_s']:.3f} s, x = {st['x_m']:.3f} m, "
+                            f"v = {st['v_m_per_s']:.1f} m/s, max |u| so far {st['max_abs_u_before_stop_V']:.3g} V")
         if "max_abs_estimation_error_steady" in m and m["success"]:
             est = ", ".join(f"{v:.3g}" for v in m["max_abs_estimation_error_steady"])
             rows.append(f"{'':18s} max |x_k - xhat_k| steady (x1 [m], x2 [m/s], x3 [N]): {est}")
