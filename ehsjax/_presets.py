@@ -7,8 +7,8 @@ import math
 from pathlib import Path
 
 from ._controller import PID, Backstepping, paper_bases, paper_proposed
-from ._rbf import GaussianRBF
 from ._plant import ehs_preset
+from ._rbf import GaussianRBF
 
 CONTROLLER_NOTES = {
     "pid": "PID of Section 5 (Kp=500, Ki=1e4, Kd=0.01)",

@@ -9,7 +9,6 @@ measured penalty, several initial guesses are tuned at once with `vmap`.
 from __future__ import annotations
 
 import dataclasses
-
 import time
 
 import equinox as eqx

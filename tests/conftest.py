@@ -1,5 +1,6 @@
-import ehsjax  # noqa: F401  (turns on float64)
 import jax
+
+import ehsjax  # noqa: F401  (turns on float64)
 
 jax.config.update("jax_enable_x64", True)
 
