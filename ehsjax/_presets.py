@@ -46,7 +46,7 @@ def make_controller(name: str, plant=None, gains: dict | None = None):
     elif name == "bsc":
         c = Backstepping()
     elif name == "proposed":
-        c = paper_proposed()
+        c = paper_proposed(model=ehs_preset("paper") if plant is None else plant)
     else:
         plant = ehs_preset("paper") if plant is None else plant
         kw = {}
@@ -55,7 +55,7 @@ def make_controller(name: str, plant=None, gains: dict | None = None):
         if name in ("proposed-revised", "proposed-weights"):
             b = paper_bases()
             kw["bases"] = (b[0], b[1], GaussianRBF(b[2].inputs, b[2].centres, REVISED_WIDTH3))
-        c = paper_proposed(vlimit=(1.0, force_limit(plant)), **kw)
+        c = paper_proposed(vlimit=(1.0, force_limit(plant)), model=plant, **kw)
     if gains:
         c = c.with_gains(gains)
     return c

@@ -21,9 +21,12 @@ class Proposed(AbstractController):
     """Observer-based norm-estimation RBFNN command-filtered finite-time backstepping.
 
     Information: the output `y = x1`, the reference, and the `g_k` the plant
-    declares known (`plant.known_g`; for the EHS `g1 = 1`, `g2 = 1/m` and `g3` at
+    declares known (`known_g`; for the EHS `g1 = 1`, `g2 = 1/m` and `g3` at
     nominal pressures `P1 = P2 = (Ps + Pt)/2`, the mismatch going to the lumped
-    disturbance `phi_3`).
+    disturbance `phi_3`). They are taken from `model` (the nominal plant the
+    controller was designed for) when it is set, else from the simulated plant;
+    `ehsjax.make_controller` sets it, so that perturbing the simulated plant (a
+    sweep, a Monte Carlo run) does not also inform the controller.
 
     Internal states, for order n:
 
@@ -79,6 +82,7 @@ class Proposed(AbstractController):
     iota_pq: tuple[int, int] = eqx.field(static=True)
     project_theta: bool = eqx.field(static=True)
     adaptive_law: str = eqx.field(static=True)
+    model: object = None
 
     def __init__(
         self,
@@ -98,6 +102,7 @@ class Proposed(AbstractController):
         z_eps=1e-9,
         project_theta=True,
         adaptive_law="norm",
+        model=None,
     ):
         kappa = jnp.asarray(kappa, dtype=jnp.float64)
         if kappa.ndim != 1 or kappa.shape[0] < 2:
@@ -124,6 +129,7 @@ class Proposed(AbstractController):
         if adaptive_law not in ("norm", "weights"):
             raise ValueError(f"adaptive_law must be 'norm' or 'weights'; got {adaptive_law!r}")
         self.adaptive_law = adaptive_law
+        self.model = model
 
     def __check_init__(self):
         n = self.order
@@ -189,7 +195,7 @@ class Proposed(AbstractController):
         xhat = ndso.xhat
         v = xhat.at[0].set(y)  # network inputs (y, xhat_2, ..., xhat_n), eq. (10)
         x1d, dx1d, _ = reference(t)
-        g = plant.known_g(y, xhat)
+        g = (plant if self.model is None else self.model).known_g(y, xhat)
         if self.adaptive_law == "weights":
             phis = [None if b is None else b(v) for b in self.bases]
             phisq = jnp.stack([jnp.zeros(()) if p is None else jnp.dot(p, p) for p in phis])
