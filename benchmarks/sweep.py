@@ -12,10 +12,11 @@ What is measured, all on this machine in this process:
 1. `ehsjax.sweep` over N configurations: gains drawn uniformly in +-20% around the
    paper's (proposed: kappa1..3, omega2..3, gamma2..3; pid: Kp, Ki, Kd; bsc:
    kappa1..3, eta1..3), seeded.
-   - `compile_s`: a cold sweep of the first chunk (trace + XLA compile + run) minus
-     the run time of the same chunk (same configurations, same shapes) inside the
-     following warm sweep. The compile-time durations jax itself reports
-     (`jax.monitoring`) are given beside it (`compile_s_jax_monitoring`).
+   - `compile_s`: the tracing + lowering + XLA compile durations jax itself reports
+     (`jax.monitoring`) during a cold sweep of the first chunk. Beside it,
+     `compile_s_cold_minus_warm`: that cold call (compile + run) minus the run of the
+     same chunk (same configurations and shapes) inside the following warm sweep;
+     on a busy machine the run-time noise can exceed the compile time itself.
    - `run_s`: the wall time of the warm sweep over all N (no compilation: checked
      with `jax.monitoring`, `recompiled_during_warm_run`); `configs_per_s = N / run_s`.
 2. The unbatched ehsjax loop: `ehsjax.simulate` one configuration at a time (same
@@ -34,7 +35,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import os
 import platform
 import sys
@@ -101,27 +101,45 @@ def oscillation_signature(t, u, a, b) -> dict:
     return {"u_dominant_hz": float(f[k]), "u_detrended_std_V": float(r.std())}
 
 
-def compare(t, e_jax, e_np, u_jax) -> dict:
-    d = np.abs(e_np - e_jax)
+def hf_windows(t, u, block: float = 0.01, threshold: float = 1e-2, merge_gap: float = 0.03) -> list[list[float]]:
+    """Windows of high-frequency activity in `u`: 10 ms blocks whose residual after a
+    quadratic fit has a std above `threshold` [V], merged across gaps < merge_gap."""
+    dt = t[1] - t[0]
+    nb = max(int(round(block / dt)), 8)
+    active = np.zeros(t.shape, dtype=bool)
+    for j in range(0, t.size - nb + 1, nb):
+        tt, uu = t[j:j + nb] - t[j], u[j:j + nb]
+        r = uu - np.polyval(np.polyfit(tt, uu, 2), tt)
+        if r.std() > threshold:
+            active[j:j + nb] = True
+    return intervals(active, t, merge_gap)
+
+
+def _inside(t, wins):
+    m = np.zeros(t.shape, dtype=bool)
+    for a, b in wins:
+        m |= (t >= a) & (t <= b)
+    return m
+
+
+def compare(t, e_ref, e_other, u_ref) -> dict:
+    """Where and how two error signals on the same grid differ (`u_ref` locates the
+    windows of high-frequency oscillation of the control)."""
+    d = np.abs(e_other - e_ref)
     i = int(np.argmax(d))
     wins = intervals(d > DIFF_THRESHOLD, t)
-    inside = np.zeros_like(d, dtype=bool)
-    for a, b in wins:
-        inside |= (t >= a) & (t <= b)
-    out = {
+    hf = hf_windows(t, u_ref)
+    before = t < wins[0][0] if wins else np.ones(t.shape, dtype=bool)
+    out_hf = ~_inside(t, hf)
+    return {
         "max_abs_diff_m": float(d.max()),
         "t_at_max_s": float(t[i]),
         "windows_diff_above_1e-7_s": wins,
-        "max_abs_diff_outside_windows_m": float(d[~inside].max()) if (~inside).any() else None,
-        "window_signatures": [dict(window=w, **oscillation_signature(t, u_jax, *w)) for w in wins],
+        "max_abs_diff_before_first_window_m": float(d[before].max()) if before.any() else None,
+        "window_signatures": [dict(window=w, **oscillation_signature(t, u_ref, *w)) for w in wins],
+        "u_hf_windows_s": [dict(window=w, max_abs_diff_m=float(d[(t >= w[0]) & (t <= w[1])].max())) for w in hf],
+        "max_abs_diff_outside_u_hf_windows_m": float(d[out_hf].max()) if out_hf.any() else None,
     }
-    # the same signature outside the windows, for contrast
-    out["u_detrended_std_outside_windows_V"] = (
-        float(np.median([oscillation_signature(t, u_jax, a, a + 0.1).get("u_detrended_std_V", np.nan)
-                         for a in np.arange(0.0, t[-1] - 0.1 + 1e-12, 0.1)
-                         if not any(w[0] - 0.1 < a < w[1] for w in wins)] or [np.nan]))
-    )
-    return out
 
 
 def main(argv=None):
@@ -185,7 +203,8 @@ def main(argv=None):
     recompiled = timer.total() > 0.0
     run_s = float(res.meta["wall_time_s"])
     warm_first_chunk_s = float(res.meta["first_chunk_s_including_compile"])
-    compile_s = cold_chunk_s - warm_first_chunk_s
+    compile_s_cold_minus_warm = cold_chunk_s - warm_first_chunk_s
+    compile_s = compile_s_jax
     n_success = int(np.sum(res.result == 0))
 
     # ---- 2. unbatched ehsjax ---------------------------------------------------------------
@@ -233,8 +252,12 @@ def main(argv=None):
     scipy_per = float(np.mean(scipy_times)) if scipy_times else None
     compared = [r for r in per_config if "max_abs_diff_m" in r]
     max_diff = max((r["max_abs_diff_m"] for r in compared), default=None)
-    outside = [r["max_abs_diff_outside_windows_m"] for r in compared if r["max_abs_diff_outside_windows_m"] is not None]
-    max_diff_outside = max(outside, default=None)
+    def _max_of(key):
+        vals = [r[key] for r in compared if r.get(key) is not None]
+        return max(vals, default=None)
+
+    max_diff_before = _max_of("max_abs_diff_before_first_window_m")
+    max_diff_outside_hf = _max_of("max_abs_diff_outside_u_hf_windows_m")
 
     # ---- 4. self-consistency of ehsjax: config 0 with a much tighter solver -------------------
     self_check = None
@@ -253,9 +276,10 @@ def main(argv=None):
     notes = [
         f"Everything measured in one process on {platform.node() or 'this machine'} "
         f"({os.cpu_count()} logical CPUs, possibly shared; jax on {jax.devices()[0].platform}).",
-        f"compile_s = cold sweep of the first chunk ({cold_chunk_s:.2f} s: trace + compile + run) minus the "
-        f"same chunk inside the warm sweep ({warm_first_chunk_s:.2f} s); jax.monitoring reports "
-        f"{compile_s_jax:.2f} s of tracing/lowering/compiling in the cold call.",
+        f"compile_s = {compile_s_jax:.2f} s of tracing/lowering/XLA compiling reported by jax.monitoring in a "
+        f"cold sweep of the first chunk; that cold call took {cold_chunk_s:.2f} s and the same chunk inside "
+        f"the warm sweep {warm_first_chunk_s:.2f} s (difference {compile_s_cold_minus_warm:.2f} s, "
+        "subject to run-time noise on a shared machine).",
         f"run_s = warm sweep of all {args.n} configurations (chunks of {chunk}); "
         + ("a recompile was detected during it." if recompiled else "no compilation happened during it."),
     ]
@@ -269,20 +293,27 @@ def main(argv=None):
                  "diagnostics); the scipy peer runs single-threaded Python/numpy right-hand sides.")
     if compared:
         notes.append(f"scipy {args.scipy_method} rtol={args.scipy_rtol:g} atol={args.scipy_atol:g}: max |diff| of "
-                     f"x1 - x1d over the 1e-4 s grid {max_diff:.3g} m over {len(compared)} configs; outside the "
-                     f"windows where it exceeds 1e-7 m: {max_diff_outside:.3g} m.")
+                     f"x1 - x1d over the 1e-4 s grid {max_diff:.3g} m over {len(compared)} configs; before the "
+                     f"first window where it exceeds 1e-7 m: {max_diff_before:.3g} m; outside the windows of "
+                     f"high-frequency activity of u (10 ms blocks with detrended std > 1e-2 V): "
+                     f"{max_diff_outside_hf:.3g} m.")
         for r in compared:
             for w in r["window_signatures"]:
                 notes.append(
                     f"config {r['config']}: differs by > 1e-7 m in [{w['window'][0]:.4f}, {w['window'][1]:.4f}] s, "
                     f"where u oscillates at about {w.get('u_dominant_hz', float('nan')):.0f} Hz with a detrended "
-                    f"std of {w.get('u_detrended_std_V', float('nan')):.3g} V (elsewhere, median per 0.1 s: "
-                    f"{r['u_detrended_std_outside_windows_V']:.3g} V).")
+                    f"std of {w.get('u_detrended_std_V', float('nan')):.3g} V; u's high-frequency windows: "
+                    f"{[[round(a, 3), round(b, 3)] for a, b in (h['window'] for h in r['u_hf_windows_s'])]} s.")
     if self_check and "max_abs_diff_m" in self_check:
         notes.append(f"Self-check: ehsjax config 0 with its own solver vs tight Tsit5 rtol 1e-11 differ by up to "
-                     f"{self_check['max_abs_diff_m']:.3g} m (outside windows > 1e-7 m: "
-                     f"{self_check['max_abs_diff_outside_windows_m']}); a difference of the same size in the same "
-                     "window means it is the loop's sensitivity there, not either integrator's error.")
+                     f"{self_check['max_abs_diff_m']:.3g} m (windows > 1e-7 m: "
+                     f"{[[round(a, 3), round(b, 3)] for a, b in self_check['windows_diff_above_1e-7_s']]} s; before "
+                     f"them: {self_check['max_abs_diff_before_first_window_m']:.3g} m); a difference of the size of "
+                     "the scipy one in the same window means it is the loop's sensitivity there (the high-frequency "
+                     "oscillation), not either integrator's error.")
+    if sweep_vs_unbatched is not None:
+        notes.append(f"Batched vs unbatched ehsjax: rms_error_steady agrees within {sweep_vs_unbatched:.3g} m "
+                     "(vmapped arithmetic rounds differently, and the adaptive step sequences then differ).")
 
     dev = jax.devices()[0]
     report = {
@@ -293,7 +324,7 @@ def main(argv=None):
         "gain_spread": "uniform +-20% around the paper's values",
         "seed": args.seed,
         "compile_s": compile_s,
-        "compile_s_jax_monitoring": compile_s_jax,
+        "compile_s_cold_minus_warm": compile_s_cold_minus_warm,
         "compile_events_s": compile_events,
         "cold_first_chunk_s": cold_chunk_s,
         "warm_first_chunk_s": warm_first_chunk_s,
@@ -317,11 +348,12 @@ def main(argv=None):
         "scipy_times_s": scipy_times,
         "speedup_vs_scipy": (scipy_per * args.n / run_s) if scipy_per else None,
         "max_abs_diff_vs_scipy_m": max_diff,
-        "max_abs_diff_vs_scipy_outside_windows_m": max_diff_outside,
+        "max_abs_diff_vs_scipy_before_first_window_m": max_diff_before,
+        "max_abs_diff_vs_scipy_outside_u_hf_windows_m": max_diff_outside_hf,
         "scipy_comparison": per_config,
         "ehsjax_self_check": self_check,
-        "device": f"{dev.platform}: {getattr(dev, 'device_kind', str(dev))}; host {platform.processor() or platform.machine()}, "
-                  f"{os.cpu_count()} logical CPUs",
+        "device": f"{dev.platform}: {getattr(dev, 'device_kind', str(dev))}; host "
+                  f"{platform.processor() or platform.machine()}, {os.cpu_count()} logical CPUs",
         "versions": {"python": platform.python_version(), "jax": jax.__version__, "numpy": np.__version__,
                      "scipy": __import__("scipy").__version__},
         "notes": " ".join(notes),

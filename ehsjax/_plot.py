@@ -182,9 +182,11 @@ def fig_approximation(sim, name, preset):
     return fig
 
 
-def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "observer"):
+def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "observer_upper_bound"):
     """Heatmap of a metric over the first two swept parameters (failures hatched),
-    with the zero level of a (72) margin overlaid when it is available."""
+    with the zero level of a (72) margin overlaid when it is available (default: the
+    best-Q ceiling of the observer condition; per-step margins such as `omega` are
+    2-D arrays and are overlaid for their worst step)."""
     names = list(res.params)
     val = np.log10(np.where(np.isfinite(res.metrics[metric]), res.metrics[metric], np.nan))
     fig, ax = plt.subplots(figsize=(7, 5))
@@ -206,9 +208,11 @@ def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "obser
             if failed.any():
                 ax.contourf(xs, ys, failed.astype(float), levels=[0.5, 1.5], hatches=["xx"], colors="none")
             mk = f"{margin}" if margin else None
-            if mk and mk in res.margins and np.ndim(res.margins[mk]) == 1:
+            if mk and mk in res.margins and np.ndim(res.margins[mk]) in (1, 2):
+                mv = res.margins[mk]
+                mv = mv if mv.ndim == 1 else np.min(mv[:, 1:] if mv.shape[1] > 1 else mv, axis=1)
                 M = np.full_like(Z, np.nan)
-                M[iy, ix] = res.margins[mk]
+                M[iy, ix] = mv
                 if np.nanmin(M) < 0 < np.nanmax(M):
                     ax.contour(xs, ys, M, levels=[0.0], colors="w", linewidths=1.5)
                 ax.set_title(f"log10 {metric} [m]; (72) {mk} margin in [{np.nanmin(M):.3g}, {np.nanmax(M):.3g}]", fontsize=9)

@@ -12,7 +12,7 @@ zero-order hold (ZOH) applies `u_k` on `[t_k, t_{k+1})`. This module simulates t
    this package has its output as physical state 0):
    `y_meas,k = y(t_k) + w_k`, `w_k ~ U[-noise, noise]` i.i.d., drawn with
    `jax.random` from `seed` (the whole sequence `w_0..w_{N-1}` is one draw from
-   `PRNGKey(seed)`: reproducible, and identical whether or not the call is
+   `PRNGKey(seed)`, seed a uint32: reproducible, and identical whether or not the call is
    vmapped). Other components a controller may read (the PID's ideal derivative
    `x2`, the BSC's full state) are sampled without noise.
 2. `u_k = controller(t_k, x_meas,k, c(t_k))[0]` from the controller's internal
@@ -63,9 +63,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from ._closed_loop import DEFAULT_SOLVER, Bounds, Solver, check_horizon
-from ._controller import Proposed
 from ._metrics import compute_metrics, steady_window
-from ._observer import ndso_rhs
 from ._reference import paper_reference
 
 MAX_SAMPLES = 10_000_000
@@ -100,20 +98,24 @@ def n_samples(t1: float, Ts: float) -> int:
 def held_rates(controller, t, x_meas, cs, u_held, plant, reference):
     """The controller's internal-state derivatives between samples (see module docs).
 
-    For the proposed controller the NDSO is driven by the applied `u_held`; for
-    controllers whose state rates do not involve `u` (PID, BSC) this is exactly
-    `controller(t, x_meas, cs)[1]`.
+    `controller(t, x_meas, cs)[1]`, except that an NDSO (a state entry `"ndso"`,
+    the proposed controller) is driven by the applied `u_held` instead of the `u`
+    the law gives at `(t, x_meas, cs)`: in (18), (21) `u` enters only through
+    `g_n u` in the last channel, so `xhat_n' += g_n (u_held - u)` and
+    `eps_hat_n' -= omega_n g_n (u_held - u)` (with the `g_n` the controller uses:
+    `known_g` of its `model`, or of the plant). PID and BSC rates do not involve `u`.
     """
-    if isinstance(controller, Proposed):
-        out, y, g, pp, phisq, gains, _ = controller._law(t, x_meas, cs, plant, reference)
-        dndso = ndso_rhs(cs["ndso"], y, u_held, pp, g, gains, controller.omega)
-        theta = cs["theta"]
-        rate = 0.5 * controller.gamma * out.z * phisq - controller.lam * theta
-        if controller.project_theta:
-            rate = jnp.where((theta <= 0) & (rate < 0), 0.0, rate)
-        return {"ndso": dndso, "theta": rate, "chi": out.chi_dot, "zeta": out.zeta_dot}
-    _, dcs = controller(t, x_meas, cs, plant, reference)
-    return dcs
+    u_int, dcs = controller(t, x_meas, cs, plant, reference)
+    if not (isinstance(dcs, dict) and "ndso" in dcs):
+        return dcs
+    y = plant.to_strict_feedback(x_meas)[0]
+    model = getattr(controller, "model", None)
+    g_n = (plant if model is None else model).known_g(y, cs["ndso"].xhat)[-1]
+    delta = g_n * (u_held - u_int)
+    nd = dcs["ndso"]
+    nd = eqx.tree_at(lambda s: (s.xhat, s.eps_hat), nd,
+                     (nd.xhat.at[-1].add(delta), nd.eps_hat.at[-1].add(-controller.omega[-1] * delta)))
+    return {**dcs, "ndso": nd}
 
 
 def _interval_field(t, y, args):
@@ -149,7 +151,8 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
 
     Returns `(ts_grid, em, code, num_steps, samples)`: `em[:, 0]` the error
     `x1 - x1d` and `em[:, 1]` the applied `u` on `ts_grid`; `samples` a dict
-    (`t`, `x` true physical state, `y_meas`, `u`, at each sample) or None.
+    (`t`, `x` true physical state, `y_meas`, `u`, `controller_state`, at each
+    sample, before the sample's update) or None.
     """
     N = n_samples(t1, Ts)
     M = max(1, int(math.ceil(Ts / metric_dt - 1e-9)))
@@ -205,7 +208,7 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
         u_out = jnp.where(ok_int, jnp.full((M,), u), jnp.nan)
         out = (e_out, u_out, sol.stats["num_steps"])
         if save_samples:
-            out = out + ((ta, xp, x_meas[0], u),)
+            out = out + ((ta, xp, x_meas[0], u, cs),)
         return (xp_next, cs_next, dt_next, code), out
 
     xp0 = plant.initial_state()
@@ -221,8 +224,8 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
     em = jnp.stack([jnp.concatenate([e0[None], e_int.ravel()]), jnp.concatenate([u0[None], u_int.ravel()])], axis=1)
     samples = None
     if save_samples:
-        tk, xk, yk, uk = outs[3]
-        samples = {"t": tk, "x": xk, "y_meas": yk, "u": uk}
+        tk, xk, yk, uk, ck = outs[3]
+        samples = {"t": tk, "x": xk, "y_meas": yk, "u": uk, "controller_state": ck}
     return ts_grid, em, code, jnp.sum(steps), samples
 
 
@@ -264,7 +267,7 @@ class SampledSimulation:
     t_metric: np.ndarray
     error_metric: np.ndarray  # true x1 - x1d on t_metric
     u_metric: np.ndarray  # applied (held) u on t_metric
-    samples: dict  # per sample: t, x (true physical state), y_meas, u
+    samples: dict  # per sample: t, x (true physical state), y_meas, u, controller_state
     metrics: dict
     result: int
     stats: dict
@@ -272,8 +275,8 @@ class SampledSimulation:
 
 
 def _check_seed(seed):
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer; got seed={seed!r}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not (0 <= seed < 2**32):
+        raise ValueError(f"seed must be an integer in [0, 2**32); got seed={seed!r}")
     return int(seed)
 
 
@@ -298,8 +301,9 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
     controller.init(plant, reference)
     steady = steady_window(t1, steady_start)
     start = time.perf_counter()
-    out = _sampled_jit(plant, controller, reference, t1, Ts, noise, seed, metric_dt, solver, bounds, steady,
-                       transient_end, save_samples)
+    # noise and seed as arrays: traced, so new values do not recompile
+    out = _sampled_jit(plant, controller, reference, t1, Ts, jnp.asarray(noise, jnp.float64),
+                       jnp.asarray(seed, jnp.uint32), metric_dt, solver, bounds, steady, transient_end, save_samples)
     out = jax.block_until_ready(out)
     wall = time.perf_counter() - start
     ts, em, code, steps, samples, m = jax.tree_util.tree_map(np.asarray, out)

@@ -21,11 +21,15 @@ is the paper's EHS. The strict-feedback coordinates (1) are
   about 100 Hz bandwidth (`1/(2 pi 100 Hz) = 1.6 ms`; data sheets of two-stage
   servo valves give -90 deg at 100-250 Hz, i.e. 0.6-1.6 ms, proportional valves
   2-5 ms). 1-3 ms is the range asked for; 1.5 ms is the conservative middle.
-- `k_v = 1 V/V` (default): the spool state is expressed as the command it settles
-  to ("equivalent volts"), so `x4` has the scale of the paper's `u` and `g3` has
-  exactly the ideal model's value. Any other `k_v` (e.g. 1e-4 m/V for a 1 mm spool
-  stroke at 10 V) gives the same input-output behaviour, since the flow coefficient
-  is `kt/k_v`; only the scale of `x4` changes.
+- `k_v = 100 um/V` (default), `x_v` in micrometres: a spool stroke of +-1 mm at
+  +-10 V, typical of servo valves of this size. Since the flow coefficient is
+  `kt/k_v`, every `k_v` gives the same input-output behaviour; `k_v` only sets the
+  scale of the coordinate `x4`, and that scale matters to backstepping: the law's
+  cross term `g3 s3` and the plant's `g3 s4` couple steps 3 and 4 skew-symmetrically,
+  which puts closed-loop eigenvalues near `+-j g3`. With `x_v` in equivalent volts
+  (`k_v = 1`) `g3 ~ 1.1e5 /s` (a 18 kHz lightly damped mode, measured: the solver
+  then needs ~4e5 steps per simulated second); in micrometres `g3 ~ 1.1e3`, of
+  the order of the gains `kappa`.
 - `xv0 = 0`: the spool starts centred.
 
 No spool stroke limit is modelled (the paper's ideal spool has none either).
@@ -42,10 +46,10 @@ from ._ehs import EHS, EHS_EXTRA_PARAMETERS, EHS_PARAMETERS, PRESETS
 
 VALVE_PARAMETERS: dict[str, str] = {
     "tau_v": "s, spool time constant",
-    "k_v": "spool gain (x_v per V at steady state; 1 = x_v in equivalent volts)",
-    "xv0": "initial spool state, in the units of k_v * V",
+    "k_v": "um/V, spool gain (steady spool position per volt of command)",
+    "xv0": "um, initial spool position",
 }
-VALVE_DEFAULTS: dict[str, float] = {"tau_v": 1.5e-3, "k_v": 1.0, "xv0": 0.0}
+VALVE_DEFAULTS: dict[str, float] = {"tau_v": 1.5e-3, "k_v": 100.0, "xv0": 0.0}
 
 
 class EHSValve(AbstractPlant):
@@ -108,7 +112,7 @@ class EHSValve(AbstractPlant):
 
     @property
     def state_names(self) -> tuple[str, ...]:
-        return ("x [m]", "v [m/s]", "P1 [Pa]", "P2 [Pa]", "x_v [k_v V]")
+        return ("x [m]", "v [m/s]", "P1 [Pa]", "P2 [Pa]", "x_v [um]")
 
     def initial_state(self):
         return jnp.stack([self.x0, self.v0, self.P10, self.P20, self.xv0])
@@ -180,14 +184,14 @@ def ehs_valve_preset(name: str = "paper", **overrides) -> EHSValve:
 
 
 # ---- the proposed controller at n = 4 ------------------------------------------------
-VALVE_X4_CENTRES = 25.0  # half-range [V-equivalent] of the step-4 centres in xhat4
+VALVE_X4_CENTRES = 1e3  # half-range [um] of the step-4 centres in xhat4 (the spool stroke)
 
 
 def valve_bases(width3: float = 125.0, width4: float = 125.0):
     """Networks for the order-4 chain: the paper's steps 1-3 (step 3 with the revised
     width 125 N, see `ehsjax._presets.REVISED_WIDTH3`) plus a step-4 network of 9
     nodes on `(y, xhat2, xhat3, xhat4)`: centres as step 3's in the first three
-    inputs and `25 [-1..1]` (equivalent volts) in `xhat4`, width `width4`."""
+    inputs and `1e3 [-1..1]` um (the spool stroke) in `xhat4`, width `width4`."""
     import jax.numpy as jnp
 
     from .._controller import paper_bases
@@ -197,3 +201,45 @@ def valve_bases(width3: float = 125.0, width4: float = 125.0):
     b3 = GaussianRBF(b[2].inputs, b[2].centres, width3)
     c4 = jnp.concatenate([b[2].centres, VALVE_X4_CENTRES * jnp.linspace(-1.0, 1.0, 9)[None, :]], axis=0)
     return (b[0], b[1], b3, GaussianRBF((0, 1, 2, 3), c4, width4))
+
+
+def observer_coefficients(plant: EHSValve) -> tuple[float, float, float, float]:
+    """`l_coeff` such that the NDSO error polynomial with the known `g` at mid-stroke,
+    `s^4 + l1 d s^3 + l2 d^2 g1 s^2 + l3 d^3 g1 g2 s + l4 d^4 g1 g2 g3`, is `(s + d)^4`:
+    `(4, 6, 4/(g1 g2), 1/(g1 g2 g3))`. (The paper's `(3, 3, 1)` at n = 3 ignores
+    `g2 = 1/m ~ 3`, harmless there; at n = 4 the product `g2 g3 ~ 3e3` is not.)"""
+    g = [float(v) for v in plant.known_g(jnp.asarray(0.5 * float(plant.L)), None)]
+    return (4.0, 6.0, 4.0 / (g[0] * g[1]), 1.0 / (g[0] * g[1] * g[2]))
+
+
+def valve_proposed(plant: EHSValve | None = None, **overrides):
+    """The proposed controller at n = 4 for `EHSValve` (tuned by simulation, t1 = 3 s):
+
+    - steps 1-3 as `proposed-revised` (the paper's gains, step-3 width 125 N,
+      `|x2d| <= 1 m/s`, `|x3d| <= (Ps - Pt) A1`);
+    - step 4: `kappa4 = 1500`, `eta4 = 1`, `omega4 = 150`, `lambda4 = 5e-4`, network
+      of `valve_bases()` with `gamma4 = 2e2`, `theta0_4 = 1e3` (um/s scale;
+      `2e5` as at step 3 doubles the steady error);
+    - `|x4d| <= 10 k_v` (the spool stroke at 10 V: 1 mm), filters `1e-4` s;
+    - NDSO `delta = 2000`, `sigma = 1`, `l_coeff = observer_coefficients(plant)`.
+    """
+    from .._controller import Proposed
+
+    plant = ehs_valve_preset() if plant is None else plant
+    kw = dict(
+        kappa=(500.0, 300.0, 1500.0, 1500.0),
+        eta=(2.0, 1.0, 1.0, 1.0),
+        gamma=(0.0, 2e3, 2e4, 2e2),
+        lam=(0.0, 5e-4, 5e-4, 5e-4),
+        theta0=(0.0, 10.0, 2e5, 1e3),
+        omega=(0.0, 15.0, 150.0, 150.0),
+        l_coeff=observer_coefficients(plant),
+        delta=2000.0,
+        sigma=1.0,
+        bases=valve_bases(),
+        iota=(3, 5),
+        tau=1e-4,
+        vlimit=(1.0, float((plant.Ps - plant.Pt) * plant.A1), 10.0 * float(plant.k_v)),
+    )
+    kw.update(overrides)
+    return Proposed(**kw)

@@ -1,0 +1,121 @@
+"""Sampled-data control: tracking error vs sampling period Ts and vs measurement noise.
+
+    python benchmarks/sampling.py [--t1 3] [--controllers pid,bsc,proposed-revised]
+        [--ts 1e-5,1e-4,1e-3] [--noise 0,1e-6,1e-5] [--noise-ts 1e-4] [--no-continuous] --json OUT
+
+For each controller on preset `paper` (reference 0.25 + 0.2 sin(pi t)):
+
+- the continuous-time loop (`ehsjax.simulate`) as the Ts -> 0 baseline;
+- `ehsjax._sampled.simulate_sampled` with a zero-order hold at each `Ts` (no noise);
+- at `--noise-ts`, the noise bounds (uniform on [-noise, noise] m added to the
+  sampled y, seed 0) in one vmapped call (`sampled_batch`).
+
+A run that leaves the model's valid region, becomes non-finite or exceeds the
+error bound (1 m) is reported as diverged (result code 1) with its time of
+failure unknown to the metrics (they are inf); code 2 is a solver step budget.
+Metrics: steady window [2, t1] (t1 > 2) or [t1/2, t1], transient [0, 1].
+"""
+
+import argparse
+import json
+import platform
+import time
+
+import jax
+import numpy as np
+
+import ehsjax as ej
+from ehsjax._metrics import RESULT_CODES
+from ehsjax._presets import make_controller
+from ehsjax._sampled import sampled_batch, simulate_sampled
+
+
+def _row(controller, kind, Ts, noise, metrics, code, steps, wall):
+    ok = code == 0
+    return {
+        "controller": controller, "kind": kind, "Ts": Ts, "noise": noise, "result": int(code),
+        "status": "ok" if ok else ("diverged" if code == 1 else RESULT_CODES[int(code)]),
+        "max_abs_error_steady": float(metrics["max_abs_error_steady"]) if ok else None,
+        "rms_error_steady": float(metrics["rms_error_steady"]) if ok else None,
+        "peak_abs_error_transient": float(metrics["peak_abs_error_transient"]) if ok else None,
+        "max_abs_u": float(metrics["max_abs_u"]) if ok else None,
+        "num_steps": int(steps), "wall_s_including_compile": wall,
+    }
+
+
+def _fmt(v):
+    return f"{v:10.3e}" if isinstance(v, float) else f"{str(v):>10s}"
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--t1", type=float, default=3.0)
+    ap.add_argument("--controllers", default="pid,bsc,proposed-revised")
+    ap.add_argument("--ts", default="1e-5,1e-4,1e-3")
+    ap.add_argument("--noise", default="0,1e-6,1e-5")
+    ap.add_argument("--noise-ts", type=float, default=1e-4)
+    ap.add_argument("--no-continuous", action="store_true")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    plant = ej.ehs_preset("paper")
+    ts_list = [float(v) for v in a.ts.split(",") if v.strip()]
+    noise_list = [float(v) for v in a.noise.split(",") if v.strip()]
+    rows = []
+    t_all = time.perf_counter()
+    for name in a.controllers.split(","):
+        c = make_controller(name, plant)
+        if not a.no_continuous:
+            t0 = time.perf_counter()
+            s = ej.simulate(plant, c, t1=a.t1)
+            rows.append(_row(name, "continuous", 0.0, 0.0, s.metrics, s.result, s.stats["num_steps"],
+                             time.perf_counter() - t0))
+            print(json.dumps(rows[-1]), flush=True)
+        for Ts in ts_list:
+            t0 = time.perf_counter()
+            s = simulate_sampled(plant, c, t1=a.t1, Ts=Ts, save_samples=False)
+            rows.append(_row(name, "sampled", Ts, 0.0, s.metrics, s.result, s.stats["num_steps"],
+                             time.perf_counter() - t0))
+            print(json.dumps(rows[-1]), flush=True)
+        noisy = [v for v in noise_list if v > 0]
+        if noisy:
+            t0 = time.perf_counter()
+            b = sampled_batch(plant, c, t1=a.t1, Ts=a.noise_ts, noises=noisy)
+            wall = time.perf_counter() - t0
+            for i, nz in enumerate(noisy):
+                m = {k: v[i] for k, v in b["metrics"].items()}
+                rows.append(_row(name, "sampled+noise", a.noise_ts, nz, m, b["result"][i], b["num_steps"][i], wall))
+                print(json.dumps(rows[-1]), flush=True)
+    total = time.perf_counter() - t_all
+
+    print(f"\nsteady max |e| [m] over [2, {a.t1:g}] s (preset paper; ZOH; 'div' = diverged)")
+    print(f"{'controller':18s}{'continuous':>11s}" + "".join(f"{'Ts=' + format(t, 'g'):>11s}" for t in ts_list))
+    for name in a.controllers.split(","):
+        cells = []
+        for kind, Ts in [("continuous", 0.0)] + [("sampled", t) for t in ts_list]:
+            r = [x for x in rows if x["controller"] == name and x["kind"] == kind and x["Ts"] == Ts and x["noise"] == 0]
+            cells.append("-" if not r else (r[0]["max_abs_error_steady"] if r[0]["result"] == 0 else
+                                            ("div" if r[0]["result"] == 1 else f"code{r[0]['result']}")))
+        print(f"{name:18s}" + "".join(f" {_fmt(v)}" for v in cells))
+    print(f"\nsteady max |e| [m] vs noise bound at Ts = {a.noise_ts:g} s")
+    print(f"{'controller':18s}" + "".join(f"{'noise=' + format(v, 'g'):>11s}" for v in noise_list))
+    for name in a.controllers.split(","):
+        cells = []
+        for nz in noise_list:
+            kind = "sampled" if nz == 0 else "sampled+noise"
+            r = [x for x in rows if x["controller"] == name and x["kind"] == kind and x["Ts"] == a.noise_ts
+                 and x["noise"] == nz]
+            cells.append("-" if not r else (r[0]["max_abs_error_steady"] if r[0]["result"] == 0 else
+                                            ("div" if r[0]["result"] == 1 else f"code{r[0]['result']}")))
+        print(f"{name:18s}" + "".join(f" {_fmt(v)}" for v in cells))
+    print(f"\ntotal wall {total:.0f} s")
+    if a.json:
+        out = {"t1": a.t1, "preset": "paper", "solver": ej.DEFAULT_SOLVER.describe(), "rows": rows,
+               "total_wall_s": total, "machine": {"platform": platform.platform(), "jax_devices": [str(d) for d in jax.devices()]},
+               "notes": "ZOH on u; noise uniform on [-noise, noise] m on the sampled y, seed 0; see ehsjax/_sampled.py"}
+        with open(a.json, "w") as f:
+            json.dump(out, f, indent=2, default=float)
+        print(f"wrote {a.json}")
+
+
+if __name__ == "__main__":
+    main()

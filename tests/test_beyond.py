@@ -1,0 +1,242 @@
+"""Beyond the paper: sampled-data control (ZOH, noise), the order-4 EHS with spool
+dynamics and the n = 4 proposed controller, Monte Carlo robustness."""
+
+import argparse
+import json
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+import ehsjax as ej
+from ehsjax._montecarlo import (MC_PARAMETERS, check_montecarlo, fig_montecarlo, montecarlo, parameter_box,
+                                register_montecarlo)
+from ehsjax._plant._ehs_valve import EHSValve, ehs_valve_preset, valve_proposed
+from ehsjax._sampled import held_rates, sampled_batch, simulate_sampled
+
+
+# ---- sampled data ----------------------------------------------------------------------
+def _zero_f(x):
+    return jnp.zeros_like(x)
+
+
+G, D, X0 = (1.0, 2.0), (0.0, 0.5), (0.1, 0.0)
+KP, KI, KD, R = 3.0, 1.0, 0.5, 0.3
+
+
+@pytest.fixture(scope="module")
+def linear_loop():
+    plant = ej.ChainPlant(G, D, X0, f=_zero_f)  # x1' = x2, x2' = 2 u + 0.5
+    ref = ej.SineSumReference(R, 0.0, 0.0)  # constant 0.3
+    return plant, ej.PID(KP, KI, KD), ref
+
+
+def _exact_zoh(Ts, n, y_meas=None):
+    """The sampled PID loop on the double integrator, exactly, in numpy."""
+    (g1, g2), (d1, d2) = G, D
+    x1, x2, integ = X0[0], X0[1], 0.0
+    xs = []
+    for k in range(n):
+        xs.append((x1, x2))
+        y = x1 if y_meas is None else y_meas[k]
+        u = KP * (R - y) + KI * integ + KD * (0.0 - x2)
+        a = g2 * u + d2
+        x1, x2 = x1 + (g1 * x2 + d1) * Ts + g1 * a * Ts**2 / 2, x2 + a * Ts
+        integ += (R - y) * Ts
+    return np.asarray(xs), (x1, x2)
+
+
+def test_zoh_is_exact_on_a_linear_plant(linear_loop):
+    plant, pid, ref = linear_loop
+    Ts, t1 = 0.01, 0.4
+    s = simulate_sampled(plant, pid, ref, t1, Ts, metric_dt=2.5e-3)
+    assert s.result == 0 and s.meta["n_samples"] == 40
+    xs, last = _exact_zoh(Ts, 40)
+    np.testing.assert_allclose(s.samples["x"], xs, atol=1e-9)
+    np.testing.assert_allclose(s.samples["t"], Ts * np.arange(40), atol=1e-15)
+    # the metric grid is 4 points per interval; its last point is the state at t1
+    assert s.t_metric.shape == (161,) and s.t_metric[-1] == pytest.approx(t1)
+    assert s.error_metric[-1] == pytest.approx(last[0] - R, abs=1e-9)
+    # u is held: constant within each interval, equal to the sample's u
+    np.testing.assert_allclose(s.u_metric[1:].reshape(40, 4), np.repeat(s.samples["u"][:, None], 4, 1))
+
+
+def test_noise_is_bounded_seeded_and_enters_the_law(linear_loop):
+    plant, pid, ref = linear_loop
+    Ts, t1, nz = 0.01, 0.4, 1e-3
+    a = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=7, metric_dt=2.5e-3)
+    b = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=7, metric_dt=2.5e-3)
+    c = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=8, metric_dt=2.5e-3)
+    w = a.samples["y_meas"] - a.samples["x"][:, 0]
+    assert np.all(np.abs(w) <= nz) and np.max(np.abs(w)) > 0.5 * nz
+    np.testing.assert_array_equal(a.error_metric, b.error_metric)
+    assert a.metrics == b.metrics
+    assert not np.array_equal(a.samples["y_meas"], c.samples["y_meas"])
+    # the law saw the noisy sample (and the integral integrated the held noisy y)
+    xs, _ = _exact_zoh(Ts, 40, y_meas=a.samples["y_meas"])
+    np.testing.assert_allclose(a.samples["x"], xs, atol=1e-9)
+    # identical under vmap (same seed): the batched core reproduces the single runs
+    bt = sampled_batch(plant, pid, ref, t1, Ts, noises=[nz, nz, 0.0], seeds=[7, 8, 0], metric_dt=2.5e-3)
+    assert bt["result"].tolist() == [0, 0, 0]
+    for k in ("max_abs_error_steady", "rms_error_steady"):
+        assert bt["metrics"][k][0] == pytest.approx(a.metrics[k], rel=1e-9, abs=1e-14)
+        assert bt["metrics"][k][1] == pytest.approx(c.metrics[k], rel=1e-9, abs=1e-14)
+
+
+def test_tiny_Ts_approaches_the_continuous_loop():
+    plant, pid, t1 = ej.ehs_preset("paper"), ej.PID(), 0.2
+    cont = ej.simulate(plant, pid, t1=t1)
+    s = simulate_sampled(plant, pid, None, t1, 1e-5, save_samples=False)
+    assert s.result == 0
+    d = np.max(np.abs(s.error_metric - np.interp(s.t_metric, cont.t_metric, cont.error_metric)))
+    # ZOH acts as a delay of Ts/2: the difference is first order in Ts (measured: 6e-3 m at
+    # Ts = 1e-3, 6e-4 at 1e-4, 6e-5 at 1e-5, during the 0.25 m initial transient)
+    assert d < 1e-4
+    for k in ("peak_abs_error_transient", "max_abs_u"):
+        assert s.metrics[k] == pytest.approx(cont.metrics[k], rel=1e-3)
+
+
+def test_held_rates_use_the_held_input():
+    from ehsjax._observer import ndso_rhs
+
+    plant, ref = ej.ehs_preset("paper"), ej.paper_reference()
+    x = jnp.array([0.1, 0.3, 4e6, 3e6])
+    for c in (ej.PID(), ej.Backstepping(), ej.paper_proposed()):
+        cs = jax.tree_util.tree_map(lambda a: a + 0.01, c.init(plant, ref))
+        u, d = c(0.3, x, cs, plant, ref)
+        same = held_rates(c, 0.3, x, cs, u, plant, ref)
+        for a, b in zip(jax.tree_util.tree_leaves(d), jax.tree_util.tree_leaves(same), strict=True):
+            np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
+        other = held_rates(c, 0.3, x, cs, u + 1.5, plant, ref)
+        if "ndso" not in d:  # PID, BSC: the rates do not involve u
+            for a, b in zip(jax.tree_util.tree_leaves(d), jax.tree_util.tree_leaves(other), strict=True):
+                np.testing.assert_array_equal(a, b)
+            continue
+        # the NDSO sees the applied input: the difference is that of (18), (21) at u + 1.5 vs u
+        g = plant.known_g(x[0], cs["ndso"].xhat)
+        z = jnp.zeros(3)
+        ref_d = jax.tree_util.tree_map(lambda p, q: p - q, ndso_rhs(cs["ndso"], x[0], u + 1.5, z, g, z, c.omega),
+                                       ndso_rhs(cs["ndso"], x[0], u, z, g, z, c.omega))
+        got_d = jax.tree_util.tree_map(lambda p, q: p - q, other["ndso"], d["ndso"])
+        for a, b in zip(jax.tree_util.tree_leaves(ref_d), jax.tree_util.tree_leaves(got_d), strict=True):
+            np.testing.assert_allclose(b, a, rtol=1e-9, atol=1e-6)
+        for k in ("theta", "chi", "zeta"):
+            np.testing.assert_array_equal(other[k], d[k])
+
+
+@pytest.mark.parametrize(
+    "kw, match",
+    [({"Ts": 0.0}, "Ts=0.0"), ({"Ts": -1e-3}, "Ts=-0.001"), ({"Ts": float("nan")}, "Ts=nan"),
+     ({"Ts": 2.0}, "Ts=2.0"), ({"Ts": True}, "Ts=True"), ({"Ts": 1e-3, "noise": -1e-6}, "noise=-1e-06"),
+     ({"Ts": 1e-3, "noise": float("inf")}, "noise=inf"), ({"Ts": 1e-3, "seed": -1}, "seed=-1"), ({"Ts": 1e-3, "seed": 2**32}, "seed=4294967296"),
+     ({"Ts": 1e-3, "t1": -1.0}, "t1")],
+)
+def test_sampled_bad_inputs(kw, match):
+    kw = {"t1": 1.0, **kw}
+    with pytest.raises(ValueError, match=match.replace("(", r"\(")):
+        simulate_sampled(ej.ehs_preset("paper"), ej.PID(), None, **kw)
+
+
+# ---- the order-4 EHS with spool dynamics ------------------------------------------------
+def test_valve_plant_dynamics_and_strict_feedback_form():
+    p = ehs_valve_preset(tau_v=2e-3)
+    assert p.order == 4 and len(p.state_names) == 5
+    x = jnp.array([0.1, 0.2, 3e6, 5e6, 70.0])
+    u = 0.4
+    dx = p.dynamics(0.0, x, u)
+    assert float(dx[4]) == pytest.approx((-70.0 + float(p.k_v) * u) / 2e-3)
+    # the hydraulics are the ideal-spool EHS driven by the spool's equivalent command
+    np.testing.assert_allclose(dx[:4], ej.ehs_preset("paper").dynamics(0.0, x[:4], 70.0 / float(p.k_v)), rtol=1e-13)
+    f, g, d = p.true_terms(0.0, x, 1.0)
+    xs = p.to_strict_feedback(x)
+    dxs = jax.jvp(p.to_strict_feedback, (x,), (dx,))[1]
+    np.testing.assert_allclose(dxs, f + g * jnp.concatenate([xs[1:], jnp.array([u])]) + d, rtol=1e-12)
+    assert float(g[3]) == pytest.approx(float(p.k_v) / 2e-3)
+    # known g from the output only; steady flow gain equals the ideal model's kt
+    np.testing.assert_array_equal(p.known_g(0.2, jnp.zeros(4)), p.known_g(0.2, jnp.ones(4)))
+    kg = p.known_g(0.2, None)
+    assert float(kg[2] * p.k_v) == pytest.approx(float(ej.ehs_preset("paper").g3_nominal(0.2)))
+    assert p.g_bounds().shape == (3,) and float(p.g_bounds()[2]) >= float(kg[2])
+    assert p.replace(tau_v=1e-3).parameters()["tau_v"] == 1e-3
+    assert bool(p.diverged(x.at[4].set(jnp.nan))) and not bool(p.diverged(x))
+    with pytest.raises(ValueError, match="tau_v"):
+        EHSValve(tau_v=0.0)
+    with pytest.raises(ValueError, match="unknown"):
+        EHSValve(tau=1.0)
+
+
+class _ConstantInput(ej.AbstractController):
+    name = "constant"
+
+    def init(self, plant, reference):
+        return {"dummy": jnp.zeros(())}
+
+    def __call__(self, t, x, state, plant, reference):
+        return jnp.asarray(2.0), {"dummy": jnp.zeros(())}
+
+
+def test_spool_is_first_order():
+    p = ehs_valve_preset(tau_v=1.5e-3)
+    s = ej.simulate(p, _ConstantInput(), t1=0.01, save_dt=1e-3, metric_dt=1e-3, bounds=ej.Bounds(enabled=False))
+    expect = float(p.k_v) * 2.0 * (1 - np.exp(-s.t / 1.5e-3))
+    np.testing.assert_allclose(s.x[:, 4], expect, rtol=1e-7, atol=1e-9)
+
+
+def test_order4_proposed_tracks():
+    p = ehs_valve_preset()
+    c = valve_proposed(p)
+    assert c.order == 4 and all(b is not None for b in c.bases[1:])
+    s = ej.simulate(p, c, t1=0.6, save_dt=1e-2)
+    assert s.result == 0
+    late = (s.t_metric >= 0.55)
+    # from x = 0 to the reference at 0.25 m (velocity limited to 1 m/s), then tracking
+    assert np.max(np.abs(s.error_metric[late])) < 2e-5
+    assert s.metrics["peak_abs_error_transient"] == pytest.approx(0.25, rel=0.01)
+
+
+# ---- Monte Carlo -------------------------------------------------------------------------
+def test_montecarlo_validation():
+    for bad in (0.0, 1.0, -0.1, float("nan"), 1.5):
+        with pytest.raises(ValueError, match="spread"):
+            check_montecarlo(4, bad)
+    for bad in (0, -3, 2.5, True):
+        with pytest.raises(ValueError, match="samples"):
+            check_montecarlo(bad, 0.2)
+    plant = ej.ehs_preset("paper")
+    with pytest.raises(ValueError, match="nosuch"):
+        parameter_box(plant, 0.2, ("m", "nosuch"))
+    with pytest.raises(ValueError, match="spread"):
+        montecarlo(plant, ej.PID(), 4, 0.0)
+    box = parameter_box(plant, 0.2)
+    assert set(box) == set(MC_PARAMETERS)
+    assert box["m"] == pytest.approx((0.327 * 0.8, 0.327 * 1.2))
+
+
+def test_montecarlo_tiny_run_and_cli(tmp_path):
+    from ehsjax._cli import _add_common, _add_solver
+
+    parser = argparse.ArgumentParser()
+    sub = parser.add_subparsers(dest="command", required=True)
+    register_montecarlo(sub, _add_common, _add_solver)
+    out = tmp_path / "mc.npz"
+    args = parser.parse_args(["montecarlo", "--controller", "pid", "--samples", "4", "--spread", "0.2", "--seed", "3",
+                              "--t1", "0.5", "--out", str(out), "--plot", str(tmp_path / "mc.png")])
+    assert args.func(args) == 0
+    z = np.load(out)
+    meta = json.loads(str(z["meta"]))
+    table = meta["montecarlo"]["table"]
+    assert table["samples"] == 4 and 0.0 <= table["fraction_stable"] <= 1.0
+    q = [v for v in table["max_abs_error_steady"] if v is not None]
+    assert q == sorted(q)
+    plant = ej.ehs_preset("paper")
+    for n in MC_PARAMETERS:
+        v = z[f"param_{n}"]
+        base = plant.parameters()[n]
+        assert np.all(v >= 0.8 * base - 1e-30) and np.all(v <= 1.2 * base + 1e-30)
+    assert (tmp_path / "mc.png").stat().st_size > 0
+    # the function gives the same table (same seed -> same plants)
+    mc = montecarlo(plant, ej.PID(), 4, 0.2, 3, 0.5, progress=False)
+    assert mc.table == table
+    np.testing.assert_array_equal(mc.sweep.params["beta"], z["param_beta"])
+    assert fig_montecarlo(mc) is not None
