@@ -43,6 +43,25 @@ def _row(controller, kind, Ts, noise, metrics, code, steps, wall):
     }
 
 
+def _probe(s):
+    """What a failed or degraded run did: u at the first samples, velocity at 10 ms
+    and 0.3 s (the continuous loops are at the 1 m/s limit then), and for a failed
+    run the end of the interval it failed in (after a failure the state is frozen
+    and the applied u on the metric grid is NaN)."""
+    t, x, u = s.samples["t"], s.samples["x"], s.samples["u"]
+    alive_until = np.inf
+    bad = ~np.isfinite(s.u_metric)
+    if bad.any():
+        alive_until = float(s.t_metric[np.argmax(bad)])
+    out = {"u_first_samples": [float(v) for v in u[:3]]}
+    for tq in (0.01, 0.3):
+        k = int(np.searchsorted(t, tq - 1e-12))
+        out[f"v_at_{tq:g}s"] = float(x[k, 1]) if k < len(t) and t[k] < alive_until else None
+    if s.result != 0:
+        out["failed_in_interval_ending_t"] = alive_until if np.isfinite(alive_until) else None
+    return out
+
+
 def _fmt(v):
     return f"{v:10.3e}" if isinstance(v, float) else f"{str(v):>10s}"
 
@@ -72,9 +91,10 @@ def main():
             print(json.dumps(rows[-1]), flush=True)
         for Ts in ts_list:
             t0 = time.perf_counter()
-            s = simulate_sampled(plant, c, t1=a.t1, Ts=Ts, save_samples=False)
+            s = simulate_sampled(plant, c, t1=a.t1, Ts=Ts)
             rows.append(_row(name, "sampled", Ts, 0.0, s.metrics, s.result, s.stats["num_steps"],
                              time.perf_counter() - t0))
+            rows[-1].update(_probe(s))
             print(json.dumps(rows[-1]), flush=True)
         noisy = [v for v in noise_list if v > 0]
         if noisy:
@@ -88,7 +108,7 @@ def main():
     total = time.perf_counter() - t_all
 
     print(f"\nsteady max |e| [m] over [2, {a.t1:g}] s (preset paper; ZOH; 'div' = diverged)")
-    print(f"{'controller':18s}{'continuous':>11s}" + "".join(f"{'Ts=' + format(t, 'g'):>11s}" for t in ts_list))
+    print(f"{'controller':18s} {'continuous':>10s}" + "".join(f" {'Ts=' + format(t, 'g'):>10s}" for t in ts_list))
     for name in a.controllers.split(","):
         cells = []
         for kind, Ts in [("continuous", 0.0)] + [("sampled", t) for t in ts_list]:
@@ -97,7 +117,7 @@ def main():
                                             ("div" if r[0]["result"] == 1 else f"code{r[0]['result']}")))
         print(f"{name:18s}" + "".join(f" {_fmt(v)}" for v in cells))
     print(f"\nsteady max |e| [m] vs noise bound at Ts = {a.noise_ts:g} s")
-    print(f"{'controller':18s}" + "".join(f"{'noise=' + format(v, 'g'):>11s}" for v in noise_list))
+    print(f"{'controller':18s}" + "".join(f" {'noise=' + format(v, 'g'):>10s}" for v in noise_list))
     for name in a.controllers.split(","):
         cells = []
         for nz in noise_list:

@@ -129,13 +129,16 @@ def compare(t, e_ref, e_other, u_ref) -> dict:
     i = int(np.argmax(d))
     wins = intervals(d > DIFF_THRESHOLD, t)
     hf = hf_windows(t, u_ref)
-    before = t < wins[0][0] if wins else np.ones(t.shape, dtype=bool)
+    # away from the windows: up to 10 ms before the first, from 10 ms after the last
+    before = t < wins[0][0] - 0.01 if wins else np.ones(t.shape, dtype=bool)
+    after = t > wins[-1][1] + 0.01 if wins else np.zeros(t.shape, dtype=bool)
     out_hf = ~_inside(t, hf)
     return {
         "max_abs_diff_m": float(d.max()),
         "t_at_max_s": float(t[i]),
         "windows_diff_above_1e-7_s": wins,
-        "max_abs_diff_before_first_window_m": float(d[before].max()) if before.any() else None,
+        "max_abs_diff_until_10ms_before_first_window_m": float(d[before].max()) if before.any() else None,
+        "max_abs_diff_from_10ms_after_last_window_m": float(d[after].max()) if after.any() else None,
         "window_signatures": [dict(window=w, **oscillation_signature(t, u_ref, *w)) for w in wins],
         "u_hf_windows_s": [dict(window=w, max_abs_diff_m=float(d[(t >= w[0]) & (t <= w[1])].max())) for w in hf],
         "max_abs_diff_outside_u_hf_windows_m": float(d[out_hf].max()) if out_hf.any() else None,
@@ -256,7 +259,8 @@ def main(argv=None):
         vals = [r[key] for r in compared if r.get(key) is not None]
         return max(vals, default=None)
 
-    max_diff_before = _max_of("max_abs_diff_before_first_window_m")
+    max_diff_before = _max_of("max_abs_diff_until_10ms_before_first_window_m")
+    max_diff_after = _max_of("max_abs_diff_from_10ms_after_last_window_m")
     max_diff_outside_hf = _max_of("max_abs_diff_outside_u_hf_windows_m")
 
     # ---- 4. self-consistency of ehsjax: config 0 with a much tighter solver -------------------
@@ -293,8 +297,9 @@ def main(argv=None):
                  "diagnostics); the scipy peer runs single-threaded Python/numpy right-hand sides.")
     if compared:
         notes.append(f"scipy {args.scipy_method} rtol={args.scipy_rtol:g} atol={args.scipy_atol:g}: max |diff| of "
-                     f"x1 - x1d over the 1e-4 s grid {max_diff:.3g} m over {len(compared)} configs; before the "
-                     f"first window where it exceeds 1e-7 m: {max_diff_before:.3g} m; outside the windows of "
+                     f"x1 - x1d over the 1e-4 s grid {max_diff:.3g} m over {len(compared)} configs; up to 10 ms "
+                     f"before the first window where it exceeds 1e-7 m: {max_diff_before:.3g} m; from 10 ms after "
+                     f"the last such window: {max_diff_after}; outside the windows of "
                      f"high-frequency activity of u (10 ms blocks with detrended std > 1e-2 V): "
                      f"{max_diff_outside_hf:.3g} m.")
         for r in compared:
@@ -307,8 +312,9 @@ def main(argv=None):
     if self_check and "max_abs_diff_m" in self_check:
         notes.append(f"Self-check: ehsjax config 0 with its own solver vs tight Tsit5 rtol 1e-11 differ by up to "
                      f"{self_check['max_abs_diff_m']:.3g} m (windows > 1e-7 m: "
-                     f"{[[round(a, 3), round(b, 3)] for a, b in self_check['windows_diff_above_1e-7_s']]} s; before "
-                     f"them: {self_check['max_abs_diff_before_first_window_m']:.3g} m); a difference of the size of "
+                     f"{[[round(a, 3), round(b, 3)] for a, b in self_check['windows_diff_above_1e-7_s']]} s; up to "
+                     f"10 ms before them: {self_check['max_abs_diff_until_10ms_before_first_window_m']:.3g} m); "
+                     "a difference of the size of "
                      "the scipy one in the same window means it is the loop's sensitivity there (the high-frequency "
                      "oscillation), not either integrator's error.")
     if sweep_vs_unbatched is not None:
@@ -348,7 +354,8 @@ def main(argv=None):
         "scipy_times_s": scipy_times,
         "speedup_vs_scipy": (scipy_per * args.n / run_s) if scipy_per else None,
         "max_abs_diff_vs_scipy_m": max_diff,
-        "max_abs_diff_vs_scipy_before_first_window_m": max_diff_before,
+        "max_abs_diff_vs_scipy_until_10ms_before_first_window_m": max_diff_before,
+        "max_abs_diff_vs_scipy_from_10ms_after_last_window_m": max_diff_after,
         "max_abs_diff_vs_scipy_outside_u_hf_windows_m": max_diff_outside_hf,
         "scipy_comparison": per_config,
         "ehsjax_self_check": self_check,

@@ -44,9 +44,11 @@ points in every interval (so the spacing is `Ts` when `Ts <= metric_dt`, else
 interpolated between samples).
 
 **Divergence** (result code 1) is checked at every sample (plant valid region,
-finite states, `|e| <= bounds.error_bound`, `|u_k| <= bounds.u_bound`); an
-interval solve that exhausts its step budget gives code 2, any other solver
-failure code 3. After a failure the remaining intervals are zero-length solves
+finite states, `|e| <= bounds.error_bound`, `|u_k| <= bounds.u_bound`) and, as in
+`simulate`, after every accepted step inside the intervals (by a `diffrax.Event`:
+valid region, finite states, error bound). An interval solve that exhausts its
+step budget (`solver.max_steps` per interval if given, else
+`ceil(2.5e6 Ts) + 2000`) gives code 2, any other solver failure code 3. After a failure the remaining intervals are zero-length solves
 (no steps) and the failed run's error metrics are `inf`, as in `simulate`.
 """
 
@@ -168,6 +170,16 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
         plant_, _, ref_, u_held, _ = args
         return plant_.to_strict_feedback(y[0])[0] - ref_(t)[0]
 
+    event = None
+    if bounds.enabled:
+        def cond_fn(t, y, args, **kwargs):
+            plant_, _, ref_, _, _ = args
+            xp_, cs_ = y
+            e_ = plant_.to_strict_feedback(xp_)[0] - ref_(t)[0]
+            return plant_.diverged(xp_) | ~_tree_finite(cs_) | ~(jnp.abs(e_) <= bounds.error_bound)
+
+        event = diffrax.Event(cond_fn)
+
     def body(carry, inp):
         xp, cs, dt_guess, code = carry
         k, wk = inp
@@ -192,10 +204,11 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
             diffrax.ODETerm(_interval_field), dsolver, t0=t0, t1=tb, dt0=dt0, y0=(xp, cs),
             args=(plant, controller, reference, u_safe, x_meas),
             saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=err_fn), diffrax.SubSaveAt(t1=True)]),
-            stepsize_controller=ctrl, max_steps=max_steps, throw=False,
+            stepsize_controller=ctrl, max_steps=max_steps, throw=False, event=event,
         )
         R = diffrax.RESULTS
-        scode = jnp.where(sol.result == R.successful, 0, jnp.where(sol.result == R.max_steps_reached, 2, 3))
+        scode = jnp.where(sol.result == R.successful, 0,
+                          jnp.where(sol.result == R.event_occurred, 1, jnp.where(sol.result == R.max_steps_reached, 2, 3)))
         xp_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][0])
         cs_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][1])
         ok_int = alive & (scode == 0)

@@ -69,6 +69,7 @@ def test_new_gains_do_not_recompile(plant):
     before = _simulate_jit._cached._cache_size()
     ej.simulate(plant, ej.PID(Kp=400.0, Ki=2e4), t1=0.2)
     ej.simulate(plant.replace(m=0.4), ej.PID(Kd=0.02), t1=0.2)
+    ej.simulate(plant, ej.PID().with_gains({"Kp": 450.0, "Ki": 3e4}), t1=0.2)
     assert _simulate_jit._cached._cache_size() == before
 
 

@@ -98,7 +98,8 @@ class AbstractController(eqx.Module):
             if not math.isfinite(value) and not (key.startswith("vlimit") and value == math.inf):
                 raise ValueError(f"gain {key!r} must be finite; got {value!r}")
             if key in self.scalar_gains:
-                new = eqx.tree_at(lambda c, f=key: getattr(c, f), new, jnp.asarray(float(value)))
+                # float64, not weakly typed: a weak type would change the trace and recompile
+                new = eqx.tree_at(lambda c, f=key: getattr(c, f), new, jnp.asarray(float(value), dtype=jnp.float64))
                 continue
             pub = key.rstrip("0123456789")
             field = {v: k for k, v in self.gain_alias.items()}.get(pub, pub)
