@@ -193,17 +193,17 @@ def peer_parameters(plant, controller, reference_obj=None, bases=None) -> tuple[
     """`(plant_params, gains)` for this module from ehsjax objects.
 
     `gains` is `controller.gains()` plus, for the proposed controller, `bases` (numpy,
-    from `ehsjax.paper_bases()` unless given: the presets all use the paper's) and
+    from the controller's own `bases` unless given) and
     `project_theta` (a static field, not a gain); the reference under `reference`.
     """
     plant_params = {k: float(v) for k, v in plant.parameters().items()}
     gains = dict(controller.gains())
     if controller.name == "proposed":
         if bases is None:
-            import ehsjax
-
-            bases = ehsjax.paper_bases()
+            bases = controller.bases
         gains["bases"] = numpy_bases(bases)
+        if getattr(controller, "adaptive_law", "norm") != "norm":
+            raise ValueError("the numpy peer implements the norm-estimation law only")
         gains["project_theta"] = bool(getattr(controller, "project_theta", True))
     gains["reference"] = PAPER_REFERENCE if reference_obj is None else reference_obj.to_dict()
     return plant_params, gains

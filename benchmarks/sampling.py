@@ -1,12 +1,15 @@
 """Sampled-data control: tracking error vs sampling period Ts and vs measurement noise.
 
     python benchmarks/sampling.py [--t1 3] [--controllers pid,bsc,proposed-revised]
-        [--ts 1e-5,1e-4,1e-3] [--noise 0,1e-6,1e-5] [--noise-ts 1e-4] [--no-continuous] --json OUT
+        [--ts 1e-5,1e-4,1e-3] [--noise 0,1e-6,1e-5] [--noise-ts 1e-4] [--updates continuous,euler]
+        [--no-continuous] --json OUT
 
 For each controller on preset `paper` (reference 0.25 + 0.2 sin(pi t)):
 
 - the continuous-time loop (`ehsjax.simulate`) as the Ts -> 0 baseline;
-- `ehsjax._sampled.simulate_sampled` with a zero-order hold at each `Ts` (no noise);
+- `ehsjax._sampled.simulate_sampled` with a zero-order hold at each `Ts` (no noise),
+  for each way of updating the controller's internal states (`continuous`:
+  integrated between samples on the held sample and held u; `euler`: once per sample);
 - at `--noise-ts`, the noise bounds (uniform on [-noise, noise] m added to the
   sampled y, seed 0) in one vmapped call (`sampled_batch`).
 
@@ -30,10 +33,10 @@ from ehsjax._presets import make_controller
 from ehsjax._sampled import sampled_batch, simulate_sampled
 
 
-def _row(controller, kind, Ts, noise, metrics, code, steps, wall):
+def _row(controller, kind, Ts, noise, metrics, code, steps, wall, update=None):
     ok = code == 0
     return {
-        "controller": controller, "kind": kind, "Ts": Ts, "noise": noise, "result": int(code),
+        "controller": controller, "kind": kind, "update": update, "Ts": Ts, "noise": noise, "result": int(code),
         "status": "ok" if ok else ("diverged" if code == 1 else RESULT_CODES[int(code)]),
         "max_abs_error_steady": float(metrics["max_abs_error_steady"]) if ok else None,
         "rms_error_steady": float(metrics["rms_error_steady"]) if ok else None,
@@ -66,6 +69,14 @@ def _fmt(v):
     return f"{v:10.3e}" if isinstance(v, float) else f"{str(v):>10s}"
 
 
+def _cell(rows, **match):
+    r = [x for x in rows if all(x.get(k) == v for k, v in match.items())]
+    if not r:
+        return "-"
+    r = r[0]
+    return r["max_abs_error_steady"] if r["result"] == 0 else ("div" if r["result"] == 1 else f"code{r['result']}")
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--t1", type=float, default=3.0)
@@ -73,15 +84,18 @@ def main():
     ap.add_argument("--ts", default="1e-5,1e-4,1e-3")
     ap.add_argument("--noise", default="0,1e-6,1e-5")
     ap.add_argument("--noise-ts", type=float, default=1e-4)
+    ap.add_argument("--updates", default="continuous,euler", help="controller-state updates (see ehsjax/_sampled.py)")
     ap.add_argument("--no-continuous", action="store_true")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     plant = ej.ehs_preset("paper")
     ts_list = [float(v) for v in a.ts.split(",") if v.strip()]
     noise_list = [float(v) for v in a.noise.split(",") if v.strip()]
+    updates = [v for v in a.updates.split(",") if v.strip()]
+    names = a.controllers.split(",")
     rows = []
     t_all = time.perf_counter()
-    for name in a.controllers.split(","):
+    for name in names:
         c = make_controller(name, plant)
         if not a.no_continuous:
             t0 = time.perf_counter()
@@ -89,49 +103,47 @@ def main():
             rows.append(_row(name, "continuous", 0.0, 0.0, s.metrics, s.result, s.stats["num_steps"],
                              time.perf_counter() - t0))
             print(json.dumps(rows[-1]), flush=True)
-        for Ts in ts_list:
-            t0 = time.perf_counter()
-            s = simulate_sampled(plant, c, t1=a.t1, Ts=Ts)
-            rows.append(_row(name, "sampled", Ts, 0.0, s.metrics, s.result, s.stats["num_steps"],
-                             time.perf_counter() - t0))
-            rows[-1].update(_probe(s))
-            print(json.dumps(rows[-1]), flush=True)
-        noisy = [v for v in noise_list if v > 0]
-        if noisy:
-            t0 = time.perf_counter()
-            b = sampled_batch(plant, c, t1=a.t1, Ts=a.noise_ts, noises=noisy)
-            wall = time.perf_counter() - t0
-            for i, nz in enumerate(noisy):
-                m = {k: v[i] for k, v in b["metrics"].items()}
-                rows.append(_row(name, "sampled+noise", a.noise_ts, nz, m, b["result"][i], b["num_steps"][i], wall))
+        for upd in updates:
+            for Ts in ts_list:
+                t0 = time.perf_counter()
+                s = simulate_sampled(plant, c, t1=a.t1, Ts=Ts, controller_update=upd)
+                rows.append(_row(name, "sampled", Ts, 0.0, s.metrics, s.result, s.stats["num_steps"],
+                                 time.perf_counter() - t0, upd))
+                rows[-1].update(_probe(s))
                 print(json.dumps(rows[-1]), flush=True)
+            noisy = [v for v in noise_list if v > 0]
+            if noisy:
+                t0 = time.perf_counter()
+                b = sampled_batch(plant, c, t1=a.t1, Ts=a.noise_ts, noises=noisy, controller_update=upd)
+                wall = time.perf_counter() - t0
+                for i, nz in enumerate(noisy):
+                    m = {k: v[i] for k, v in b["metrics"].items()}
+                    rows.append(_row(name, "sampled", a.noise_ts, nz, m, b["result"][i], b["num_steps"][i], wall, upd))
+                    print(json.dumps(rows[-1]), flush=True)
     total = time.perf_counter() - t_all
 
-    print(f"\nsteady max |e| [m] over [2, {a.t1:g}] s (preset paper; ZOH; 'div' = diverged)")
-    print(f"{'controller':18s} {'continuous':>10s}" + "".join(f" {'Ts=' + format(t, 'g'):>10s}" for t in ts_list))
-    for name in a.controllers.split(","):
-        cells = []
-        for kind, Ts in [("continuous", 0.0)] + [("sampled", t) for t in ts_list]:
-            r = [x for x in rows if x["controller"] == name and x["kind"] == kind and x["Ts"] == Ts and x["noise"] == 0]
-            cells.append("-" if not r else (r[0]["max_abs_error_steady"] if r[0]["result"] == 0 else
-                                            ("div" if r[0]["result"] == 1 else f"code{r[0]['result']}")))
-        print(f"{name:18s}" + "".join(f" {_fmt(v)}" for v in cells))
-    print(f"\nsteady max |e| [m] vs noise bound at Ts = {a.noise_ts:g} s")
-    print(f"{'controller':18s}" + "".join(f" {'noise=' + format(v, 'g'):>10s}" for v in noise_list))
-    for name in a.controllers.split(","):
-        cells = []
-        for nz in noise_list:
-            kind = "sampled" if nz == 0 else "sampled+noise"
-            r = [x for x in rows if x["controller"] == name and x["kind"] == kind and x["Ts"] == a.noise_ts
-                 and x["noise"] == nz]
-            cells.append("-" if not r else (r[0]["max_abs_error_steady"] if r[0]["result"] == 0 else
-                                            ("div" if r[0]["result"] == 1 else f"code{r[0]['result']}")))
-        print(f"{name:18s}" + "".join(f" {_fmt(v)}" for v in cells))
+    for upd in updates:
+        print(f"\nsteady max |e| [m] over [2, {a.t1:g}] s vs Ts (preset paper, ZOH, controller states: {upd}; "
+              "div = diverged, code2 = step budget)")
+        print(f"{'controller':18s} {'continuous':>10s}" + "".join(f" {'Ts=' + format(t, 'g'):>10s}" for t in ts_list))
+        for name in names:
+            cells = [_cell(rows, controller=name, kind="continuous")]
+            cells += [_cell(rows, controller=name, kind="sampled", update=upd, Ts=t, noise=0.0) for t in ts_list]
+            print(f"{name:18s}" + "".join(f" {_fmt(v)}" for v in cells))
+        print(f"steady max |e| [m] vs noise bound at Ts = {a.noise_ts:g} s (controller states: {upd})")
+        print(f"{'controller':18s}" + "".join(f" {'noise=' + format(v, 'g'):>10s}" for v in noise_list))
+        for name in names:
+            cells = [_cell(rows, controller=name, kind="sampled", update=upd, Ts=a.noise_ts, noise=nz)
+                     for nz in noise_list]
+            print(f"{name:18s}" + "".join(f" {_fmt(v)}" for v in cells))
     print(f"\ntotal wall {total:.0f} s")
     if a.json:
         out = {"t1": a.t1, "preset": "paper", "solver": ej.DEFAULT_SOLVER.describe(), "rows": rows,
-               "total_wall_s": total, "machine": {"platform": platform.platform(), "jax_devices": [str(d) for d in jax.devices()]},
-               "notes": "ZOH on u; noise uniform on [-noise, noise] m on the sampled y, seed 0; see ehsjax/_sampled.py"}
+               "total_wall_s": total,
+               "machine": {"platform": platform.platform(), "jax_devices": [str(d) for d in jax.devices()]},
+               "notes": "ZOH on u; noise uniform on [-noise, noise] m on the sampled y, seed 0; controller states "
+                        "'continuous' (integrated on the held sample and held u) or 'euler' (updated once per "
+                        "sample); see ehsjax/_sampled.py"}
         with open(a.json, "w") as f:
             json.dump(out, f, indent=2, default=float)
         print(f"wrote {a.json}")

@@ -49,6 +49,7 @@ import numpy_peer as peer  # noqa: E402
 SWEPT = {
     "proposed": ["kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3"],
     "proposed-limited": ["kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3"],
+    "proposed-revised": ["kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3"],
     "pid": ["Kp", "Ki", "Kd"],
     "bsc": ["kappa1", "kappa2", "kappa3", "eta1", "eta2", "eta3"],
 }
@@ -149,7 +150,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=256)
     ap.add_argument("--t1", type=float, default=2.0)
-    ap.add_argument("--controller", default="proposed-limited", choices=sorted(SWEPT))
+    ap.add_argument("--controller", default="proposed-revised", choices=sorted(SWEPT))
     ap.add_argument("--chunk-size", type=int, default=64)
     ap.add_argument("--scipy-subset", type=int, default=4)
     ap.add_argument("--unbatched-subset", type=int, default=8)
@@ -306,8 +307,9 @@ def main(argv=None):
             for w in r["window_signatures"]:
                 notes.append(
                     f"config {r['config']}: differs by > 1e-7 m in [{w['window'][0]:.4f}, {w['window'][1]:.4f}] s, "
-                    f"where u oscillates at about {w.get('u_dominant_hz', float('nan')):.0f} Hz with a detrended "
-                    f"std of {w.get('u_detrended_std_V', float('nan')):.3g} V; u's high-frequency windows: "
+                    f"where u (cubic trend removed) has its dominant frequency at "
+                    f"{w.get('u_dominant_hz', float('nan')):.0f} Hz and a std of "
+                    f"{w.get('u_detrended_std_V', float('nan')):.3g} V; u's high-frequency windows: "
                     f"{[[round(a, 3), round(b, 3)] for a, b in (h['window'] for h in r['u_hf_windows_s'])]} s.")
     if self_check and "max_abs_diff_m" in self_check:
         notes.append(f"Self-check: ehsjax config 0 with its own solver vs tight Tsit5 rtol 1e-11 differ by up to "
@@ -319,7 +321,9 @@ def main(argv=None):
                      "oscillation), not either integrator's error.")
     if sweep_vs_unbatched is not None:
         notes.append(f"Batched vs unbatched ehsjax: rms_error_steady agrees within {sweep_vs_unbatched:.3g} m "
-                     "(vmapped arithmetic rounds differently, and the adaptive step sequences then differ).")
+                     "(vmapped arithmetic rounds differently"
+                     + (", and the adaptive step sequences then differ)." if args.solver == "adaptive" else ").")
+                     + " The rms is taken over [t1/2, t1] for t1 <= 2 s.")
 
     dev = jax.devices()[0]
     report = {

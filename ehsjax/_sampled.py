@@ -32,9 +32,21 @@ integrates, exactly up to the solver's tolerance:
   applied `u_k` (not the `u` its law would give between samples); the adaptive
   laws, filters (8) and compensation (38) use the law evaluated at
   `(t, x_meas,k, c(t))`. For the PID the integral integrates `x1d(t) - y_meas,k`;
-  the BSC's filters and compensation use its law at the held full state. (The
-  discrete alternative, controller states updated only at samples, is not
-  modelled.)
+  the BSC's filters and compensation use its law at the held full state.
+
+With `controller_update="euler"` the controller's internal states are instead
+updated once per sample, as a digital implementation would: `c_{k+1} = c_k +
+(t_{k+1} - t_k) c'(t_k, x_meas,k, c_k)` (forward Euler; the rate at the sample is
+the one driven by `u_k`), and only the plant is integrated between samples.
+
+Why both: in the `continuous` mode the NDSO's innovation `y_meas,k - xhat_1(t)`
+drifts within each interval (`xhat_1` moves, the sample is held) while `u_k`, which
+cancels that innovation at `t_k` through the drift term `(l_k/sigma)(y - xhat_1)`
+with `l_3 = delta^3 = 8e9`, does not: the paper's proposed controller is then
+driven into a regime (measured, preset `paper`, from its initial state) where
+`theta_hat` decays to 0 and the velocity stalls below the 1 m/s limit (0.86 m/s
+at Ts = 1e-6 s, 0.38 m/s at 1e-5 s) and it does not track. The `euler` mode keeps
+the law's cancellation exact at every sample.
 
 **Metrics** are those of `ehsjax._metrics.compute_metrics` (steady window `[2, t1]`
 or `[t1/2, t1]`, transient `[0, 1]`) on the true error `x1 - x1d` and the applied
@@ -126,6 +138,15 @@ def _interval_field(t, y, args):
     return plant.dynamics(t, xp, u_held), held_rates(controller, t, x_meas, cs, u_held, plant, reference)
 
 
+def _plant_only_field(t, y, args):
+    plant, _, _, u_held, _ = args
+    xp, cs = y
+    return plant.dynamics(t, xp, u_held), jax.tree_util.tree_map(jnp.zeros_like, cs)
+
+
+CONTROLLER_UPDATES = ("continuous", "euler")
+
+
 def _tree_finite(tree):
     leaves = jax.tree_util.tree_leaves(tree)
     return jnp.all(jnp.stack([jnp.all(jnp.isfinite(leaf)) for leaf in leaves]))
@@ -144,9 +165,10 @@ def _interval_budget(solver: Solver, Ts: float) -> tuple[int, int]:
 
 def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, seed, *,
                     metric_dt: float = 1e-4, solver: Solver = DEFAULT_SOLVER, bounds: Bounds = Bounds(),
-                    save_samples: bool = True):
+                    save_samples: bool = True, controller_update: str = "continuous"):
     """The traceable core (jit / vmap friendly over everything but `t1`, `Ts`,
-    `metric_dt`, `solver`, `bounds`, `save_samples`, which fix the structure).
+    `metric_dt`, `solver`, `bounds`, `save_samples`, `controller_update`, which fix
+    the structure).
 
     `noise` (bound [m]) and `seed` (integer) may be traced: vmap over them, over
     plant parameters and gains.
@@ -156,6 +178,10 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
     (`t`, `x` true physical state, `y_meas`, `u`, `controller_state`, at each
     sample, before the sample's update) or None.
     """
+    if controller_update not in CONTROLLER_UPDATES:
+        raise ValueError(f"controller_update must be one of {CONTROLLER_UPDATES}; got {controller_update!r}")
+    euler = controller_update == "euler"
+    field = _plant_only_field if euler else _interval_field
     N = n_samples(t1, Ts)
     M = max(1, int(math.ceil(Ts / metric_dt - 1e-9)))
     max_steps, fixed_sub = _interval_budget(solver, Ts)
@@ -186,7 +212,7 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
         ta = k * Ts
         tb = jnp.minimum((k + 1) * Ts, t1)
         x_meas = xp.at[0].add(noise * wk)
-        u, _ = controller(ta, x_meas, cs, plant, reference)
+        u, dcs_k = controller(ta, x_meas, cs, plant, reference)
         e = plant.to_strict_feedback(xp)[0] - reference(ta)[0]
         bad = plant.diverged(xp) | ~_tree_finite(cs) | ~jnp.isfinite(u)
         if bounds.enabled:
@@ -201,7 +227,7 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
         else:
             dt0 = jnp.clip(dt_guess, 1e-12, tb - ta)
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(_interval_field), dsolver, t0=t0, t1=tb, dt0=dt0, y0=(xp, cs),
+            diffrax.ODETerm(field), dsolver, t0=t0, t1=tb, dt0=dt0, y0=(xp, cs),
             args=(plant, controller, reference, u_safe, x_meas),
             saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=err_fn), diffrax.SubSaveAt(t1=True)]),
             stepsize_controller=ctrl, max_steps=max_steps, throw=False, event=event,
@@ -211,6 +237,8 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
                           jnp.where(sol.result == R.event_occurred, 1, jnp.where(sol.result == R.max_steps_reached, 2, 3)))
         xp_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][0])
         cs_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][1])
+        if euler:  # c_{k+1} = c_k + (t_{k+1} - t_k) c'(t_k, x_meas,k, c_k)
+            cs_new = jax.tree_util.tree_map(lambda a, d: a + (tb - ta) * d, cs, dcs_k)
         ok_int = alive & (scode == 0)
         code = jnp.where(alive & (scode != 0), scode, code)
         xp_next = jnp.where(ok_int, xp_new, xp)
@@ -243,32 +271,33 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
 
 
 def sampled_metrics(plant, controller, reference, t1, Ts, noise, seed, *, metric_dt=1e-4, solver=DEFAULT_SOLVER,
-                    bounds=Bounds(), steady=None, transient_end=1.0):
+                    bounds=Bounds(), steady=None, transient_end=1.0, controller_update="continuous"):
     """Traceable metrics of one sampled run (vmap this over noise, seed, gains, plant
     parameters). Returns `(metrics, code, num_steps)`."""
     steady = steady_window(t1) if steady is None else steady
     ts, em, code, steps, _ = sampled_rollout(plant, controller, reference, t1, Ts, noise, seed,
                                              metric_dt=metric_dt, solver=solver, bounds=bounds,
-                                             save_samples=False)
+                                             save_samples=False, controller_update=controller_update)
     return compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady, transient_end=transient_end), code, steps
 
 
 @eqx.filter_jit
 def _sampled_jit(plant, controller, reference, t1, Ts, noise, seed, metric_dt, solver, bounds, steady,
-                 transient_end, save_samples):
+                 transient_end, save_samples, controller_update):
     ts, em, code, steps, samples = sampled_rollout(plant, controller, reference, t1, Ts, noise, seed,
                                                    metric_dt=metric_dt, solver=solver, bounds=bounds,
-                                                   save_samples=save_samples)
+                                                   save_samples=save_samples, controller_update=controller_update)
     m = compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady, transient_end=transient_end)
     return ts, em, code, steps, samples, m
 
 
 @eqx.filter_jit
 def _sampled_batch_jit(plant, controller, reference, t1, Ts, noises, seeds, metric_dt, solver, bounds, steady,
-                       transient_end):
+                       transient_end, controller_update):
     def one(nz, sd):
         return sampled_metrics(plant, controller, reference, t1, Ts, nz, sd, metric_dt=metric_dt, solver=solver,
-                               bounds=bounds, steady=steady, transient_end=transient_end)
+                               bounds=bounds, steady=steady, transient_end=transient_end,
+                               controller_update=controller_update)
 
     return jax.vmap(one)(noises, seeds)
 
@@ -287,6 +316,11 @@ class SampledSimulation:
     meta: dict
 
 
+def _check_update(controller_update):
+    if controller_update not in CONTROLLER_UPDATES:
+        raise ValueError(f"controller_update must be one of {CONTROLLER_UPDATES}; got {controller_update!r}")
+
+
 def _check_seed(seed):
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not (0 <= seed < 2**32):
         raise ValueError(f"seed must be an integer in [0, 2**32); got seed={seed!r}")
@@ -296,7 +330,7 @@ def _check_seed(seed):
 def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: float = 1e-4, *, noise: float = 0.0,
                      seed: int = 0, solver: Solver = DEFAULT_SOLVER, metric_dt: float = 1e-4,
                      steady_start: float = 2.0, transient_end: float = 1.0, bounds: Bounds = Bounds(),
-                     save_samples: bool = True) -> SampledSimulation:
+                     save_samples: bool = True, controller_update: str = "continuous") -> SampledSimulation:
     """Sampled-data simulation of any controller with a zero-order hold on `u`.
 
     See the module docstring for exactly what is sampled, held and integrated.
@@ -309,6 +343,7 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
     t1 = check_horizon(t1)
     Ts, noise = check_sampling(t1, Ts, noise)
     seed = _check_seed(seed)
+    _check_update(controller_update)
     if not (isinstance(metric_dt, int | float) and math.isfinite(metric_dt) and 0 < metric_dt <= t1):
         raise ValueError(f"metric_dt must be in (0, t1={t1}]; got {metric_dt!r}")
     controller.init(plant, reference)
@@ -316,7 +351,8 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
     start = time.perf_counter()
     # noise and seed as arrays: traced, so new values do not recompile
     out = _sampled_jit(plant, controller, reference, t1, Ts, jnp.asarray(noise, jnp.float64),
-                       jnp.asarray(seed, jnp.uint32), metric_dt, solver, bounds, steady, transient_end, save_samples)
+                       jnp.asarray(seed, jnp.uint32), metric_dt, solver, bounds, steady, transient_end, save_samples,
+                       controller_update)
     out = jax.block_until_ready(out)
     wall = time.perf_counter() - start
     ts, em, code, steps, samples, m = jax.tree_util.tree_map(np.asarray, out)
@@ -325,7 +361,11 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
     meta = {
         "Ts": Ts, "n_samples": n_samples(t1, Ts), "noise_bound": noise, "seed": seed,
         "noise_model": "y_meas = y + w, w ~ U[-noise, noise] i.i.d. per sample (jax.random, PRNGKey(seed))",
-        "hold": "zero-order hold on u; controller states integrate continuously on the held sample and held u",
+        "hold": "zero-order hold on u",
+        "controller_update": controller_update + (
+            ": controller states integrate continuously on the held sample and the held u" if controller_update ==
+            "continuous" else ": controller states updated once per sample by forward Euler at the sample"),
+        "interval_max_steps": _interval_budget(solver, Ts)[0],
         "solver": solver.describe(), "t1": t1, "metric_grid": f"t=0 plus {M} point(s) per sampling interval",
         "steady_window": list(steady), "transient_window": [0.0, transient_end],
         "wall_time_s_including_any_compile": wall, "controller": controller.name, "gains": controller.gains(),
@@ -337,7 +377,8 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
 
 def sampled_batch(plant, controller, reference=None, t1: float = 3.0, Ts: float = 1e-4, *, noises=(0.0,),
                   seeds=None, solver: Solver = DEFAULT_SOLVER, metric_dt: float = 1e-4, steady_start: float = 2.0,
-                  transient_end: float = 1.0, bounds: Bounds = Bounds()) -> dict:
+                  transient_end: float = 1.0, bounds: Bounds = Bounds(),
+                  controller_update: str = "continuous") -> dict:
     """Several noise bounds (and seeds) at one `Ts` in one vmapped, compiled call.
 
     Returns `{"metrics": name -> array, "result": codes, "num_steps": array}`.
@@ -350,10 +391,11 @@ def sampled_batch(plant, controller, reference=None, t1: float = 3.0, Ts: float 
     seeds = [0] * len(noises) if seeds is None else [_check_seed(int(s)) for s in np.atleast_1d(seeds)]
     if len(seeds) != len(noises):
         raise ValueError(f"need one seed per noise bound; got {len(seeds)} seeds for {len(noises)} bounds")
+    _check_update(controller_update)
     controller.init(plant, reference)
     steady = steady_window(t1, steady_start)
     m, code, steps = _sampled_batch_jit(plant, controller, reference, t1, Ts, jnp.asarray(noises),
                                         jnp.asarray(seeds, dtype=jnp.uint32), metric_dt, solver, bounds, steady,
-                                        transient_end)
+                                        transient_end, controller_update)
     m, code, steps = jax.tree_util.tree_map(np.asarray, jax.block_until_ready((m, code, steps)))
     return {"metrics": m, "result": code.astype(int), "num_steps": steps}

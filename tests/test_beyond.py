@@ -60,6 +60,11 @@ def test_zoh_is_exact_on_a_linear_plant(linear_loop):
     assert s.error_metric[-1] == pytest.approx(last[0] - R, abs=1e-9)
     # u is held: constant within each interval, equal to the sample's u
     np.testing.assert_allclose(s.u_metric[1:].reshape(40, 4), np.repeat(s.samples["u"][:, None], 4, 1))
+    # the PID integral's rate is constant on an interval: a once-per-sample Euler update is exact too
+    e = simulate_sampled(plant, pid, ref, t1, Ts, metric_dt=Ts, controller_update="euler")
+    np.testing.assert_allclose(e.samples["x"], xs, atol=1e-9)
+    np.testing.assert_allclose(e.samples["controller_state"]["integral"], s.samples["controller_state"]["integral"],
+                               atol=1e-12)
 
 
 def test_noise_is_bounded_seeded_and_enters_the_law(linear_loop):
@@ -130,7 +135,7 @@ def test_held_rates_use_the_held_input():
     [({"Ts": 0.0}, "Ts=0.0"), ({"Ts": -1e-3}, "Ts=-0.001"), ({"Ts": float("nan")}, "Ts=nan"),
      ({"Ts": 2.0}, "Ts=2.0"), ({"Ts": True}, "Ts=True"), ({"Ts": 1e-3, "noise": -1e-6}, "noise=-1e-06"),
      ({"Ts": 1e-3, "noise": float("inf")}, "noise=inf"), ({"Ts": 1e-3, "seed": -1}, "seed=-1"), ({"Ts": 1e-3, "seed": 2**32}, "seed=4294967296"),
-     ({"Ts": 1e-3, "t1": -1.0}, "t1")],
+     ({"Ts": 1e-3, "t1": -1.0}, "t1"), ({"Ts": 1e-3, "controller_update": "zoh"}, "zoh")],
 )
 def test_sampled_bad_inputs(kw, match):
     kw = {"t1": 1.0, **kw}

@@ -27,9 +27,11 @@ is the paper's EHS. The strict-feedback coordinates (1) are
   scale of the coordinate `x4`, and that scale matters to backstepping: the law's
   cross term `g3 s3` and the plant's `g3 s4` couple steps 3 and 4 skew-symmetrically,
   which puts closed-loop eigenvalues near `+-j g3`. With `x_v` in equivalent volts
-  (`k_v = 1`) `g3 ~ 1.1e5 /s` (a 18 kHz lightly damped mode, measured: the solver
-  then needs ~4e5 steps per simulated second); in micrometres `g3 ~ 1.1e3`, of
-  the order of the gains `kappa`.
+  (`k_v = 1`) `g3 ~ 1.1e5 /s`: measured, a lightly damped closed-loop pair at
+  `-770 +- 1.1e5 j` (18 kHz), 5e5 solver steps per simulated second and the
+  default step budget exhausted at 1.5 s. In micrometres `g3 ~ 1.1e3`, of the
+  order of the gains `kappa`: the fastest closed-loop eigenvalues are then near
+  `-1.4e4` and the same controller runs 3 s in 8.5e5 steps.
 - `xv0 = 0`: the spool starts centred.
 
 No spool stroke limit is modelled (the paper's ideal spool has none either).
@@ -192,8 +194,6 @@ def valve_bases(width3: float = 125.0, width4: float = 125.0):
     width 125 N, see `ehsjax._presets.REVISED_WIDTH3`) plus a step-4 network of 9
     nodes on `(y, xhat2, xhat3, xhat4)`: centres as step 3's in the first three
     inputs and `1e3 [-1..1]` um (the spool stroke) in `xhat4`, width `width4`."""
-    import jax.numpy as jnp
-
     from .._controller import paper_bases
     from .._rbf import GaussianRBF
 
