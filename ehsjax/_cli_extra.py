@@ -220,3 +220,7 @@ def register(sub, add_common, add_solver):
     p.add_argument("--out", required=True)
     p.add_argument("--plot", default=None)
     p.set_defaults(func=cmd_tune)
+
+    from ._montecarlo import register_montecarlo
+
+    register_montecarlo(sub, add_common, add_solver)

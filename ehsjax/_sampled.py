@@ -60,7 +60,8 @@ finite states, `|e| <= bounds.error_bound`, `|u_k| <= bounds.u_bound`) and, as i
 `simulate`, after every accepted step inside the intervals (by a `diffrax.Event`:
 valid region, finite states, error bound). An interval solve that exhausts its
 step budget (`solver.max_steps` per interval if given, else
-`ceil(2.5e6 Ts) + 2000`) gives code 2, any other solver failure code 3. After a failure the remaining intervals are zero-length solves
+`ceil(2.5e6 Ts) + 2000`) gives code 2, any other solver failure code 3. After a
+failure the remaining intervals are zero-length solves
 (no steps) and the failed run's error metrics are `inf`, as in `simulate`.
 """
 
@@ -234,7 +235,8 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
         )
         R = diffrax.RESULTS
         scode = jnp.where(sol.result == R.successful, 0,
-                          jnp.where(sol.result == R.event_occurred, 1, jnp.where(sol.result == R.max_steps_reached, 2, 3)))
+                          jnp.where(sol.result == R.event_occurred, 1,
+                                    jnp.where(sol.result == R.max_steps_reached, 2, 3)))
         xp_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][0])
         cs_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][1])
         if euler:  # c_{k+1} = c_k + (t_{k+1} - t_k) c'(t_k, x_meas,k, c_k)

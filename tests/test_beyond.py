@@ -10,8 +10,14 @@ import numpy as np
 import pytest
 
 import ehsjax as ej
-from ehsjax._montecarlo import (MC_PARAMETERS, check_montecarlo, fig_montecarlo, montecarlo, parameter_box,
-                                register_montecarlo)
+from ehsjax._montecarlo import (
+    MC_PARAMETERS,
+    check_montecarlo,
+    fig_montecarlo,
+    montecarlo,
+    parameter_box,
+    register_montecarlo,
+)
 from ehsjax._plant._ehs_valve import EHSValve, ehs_valve_preset, valve_proposed
 from ehsjax._sampled import held_rates, sampled_batch, simulate_sampled
 
@@ -134,7 +140,8 @@ def test_held_rates_use_the_held_input():
     "kw, match",
     [({"Ts": 0.0}, "Ts=0.0"), ({"Ts": -1e-3}, "Ts=-0.001"), ({"Ts": float("nan")}, "Ts=nan"),
      ({"Ts": 2.0}, "Ts=2.0"), ({"Ts": True}, "Ts=True"), ({"Ts": 1e-3, "noise": -1e-6}, "noise=-1e-06"),
-     ({"Ts": 1e-3, "noise": float("inf")}, "noise=inf"), ({"Ts": 1e-3, "seed": -1}, "seed=-1"), ({"Ts": 1e-3, "seed": 2**32}, "seed=4294967296"),
+     ({"Ts": 1e-3, "noise": float("inf")}, "noise=inf"), ({"Ts": 1e-3, "seed": -1}, "seed=-1"),
+     ({"Ts": 1e-3, "seed": 2**32}, "seed=4294967296"),
      ({"Ts": 1e-3, "t1": -1.0}, "t1"), ({"Ts": 1e-3, "controller_update": "zoh"}, "zoh")],
 )
 def test_sampled_bad_inputs(kw, match):
