@@ -210,7 +210,7 @@ def peer_parameters(plant, controller, reference_obj=None, bases=None) -> tuple[
 
 
 def _family(controller_name: str) -> str:
-    if controller_name in ("proposed", "proposed-limited"):
+    if controller_name.startswith("proposed"):
         return "proposed"
     if controller_name in ("pid", "bsc"):
         return controller_name
