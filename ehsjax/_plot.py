@@ -12,7 +12,8 @@ matplotlib.use("Agg") if matplotlib.get_backend().lower() in ("", "agg") else No
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-PAPER_LEVELS = {"pid": 1.15e-4, "bsc": 2.5e-5}
+from ._reproduce import PAPER_REPORTED as PAPER_LEVELS  # noqa: E402
+
 LABELS = {
     "pid": "PID",
     "bsc": "BSC (full state)",
