@@ -16,9 +16,6 @@ import jax
 import numpy as np
 
 import ehsjax as ej
-from ehsjax._analysis import estimation_errors
-from ehsjax._closed_loop import _vector_field
-from ehsjax._presets import make_controller
 
 
 def main():
@@ -30,7 +27,7 @@ def main():
     ref = ej.paper_reference()
     rows = []
     for name in ("proposed-revised", "proposed-weights"):
-        c = make_controller(name, plant)
+        c = ej.make_controller(name, plant)
         t0 = time.perf_counter()
         ej.simulate(plant, c, ref, a.t1)
         first = time.perf_counter() - t0
@@ -38,7 +35,7 @@ def main():
         s = ej.simulate(plant, c, ref, a.t1)
         warm = time.perf_counter() - t0
         y = (plant.initial_state(), c.init(plant, ref))
-        f = jax.jit(lambda t, y: _vector_field(t, y, (plant, c, ref)))
+        f = jax.jit(lambda t, y: ej.vector_field(t, y, (plant, c, ref)))
         jax.block_until_ready(f(0.1, y))
         t0 = time.perf_counter()
         for _ in range(2000):
@@ -49,7 +46,7 @@ def main():
                         / s.t.shape[0]) if c.adaptive_law == "weights" else int(np.sum([b is not None for b in c.bases]))
         row = {
             "controller": name, "adaptive_law": c.adaptive_law, "adapted_parameters": n_adapted,
-            "metrics": s.metrics, "max_abs_estimation_error_steady": estimation_errors(plant, s, s.meta["steady_window"]),
+            "metrics": s.metrics, "max_abs_estimation_error_steady": ej.estimation_errors(plant, s, s.meta["steady_window"]),
             "compile_s_estimate": first - warm, "warm_run_s": warm, "steps": s.stats["num_steps"],
             "warm_us_per_step": warm / s.stats["num_steps"] * 1e6, "rhs_eval_us_jit_dispatch_included": rhs_us,
             "t1": a.t1, "solver": ej.DEFAULT_SOLVER.describe(),

@@ -18,10 +18,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import ehsjax as ej
-from ehsjax._closed_loop import metric_grid
-from ehsjax._presets import make_controller
-from ehsjax._sweep import resolve
-from ehsjax._tune import DEFAULT_PARAMS, rollout_terms
 
 
 def main():
@@ -32,10 +28,10 @@ def main():
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     plant = ej.ehs_preset("paper")
-    c = make_controller(a.controller, plant)
-    names = list(DEFAULT_PARAMS)
-    spec = tuple(resolve(plant, c, names))
-    ts = jnp.asarray(metric_grid(a.t1, 5e-4))
+    c = ej.make_controller(a.controller, plant)
+    names = list(ej.DEFAULT_TUNE_PARAMS)
+    spec = tuple(ej.resolve(plant, c, names))
+    ts = jnp.asarray(ej.metric_grid(a.t1, 5e-4))
     ref = ej.paper_reference()
     g = c.gains()
     v0 = jnp.array([g[n] for n in names])
@@ -43,7 +39,7 @@ def main():
     vs = jnp.asarray(np.asarray(v0) * rng.uniform(0.9, 1.1, size=(a.batch, len(names))))
 
     def cost(v):
-        tr, *_ = rollout_terms(plant, c, spec, v, ref, a.t1, ts, ej.DEFAULT_SOLVER, (a.t1 / 2, a.t1))
+        tr, *_ = ej.rollout_terms(plant, c, spec, v, ref, a.t1, ts, ej.Options(bounds=ej.Bounds(enabled=False)), (a.t1 / 2, a.t1))
         return jnp.log(tr)
 
     fwd = jax.jit(jax.vmap(cost))

@@ -13,7 +13,6 @@ import time
 import jax
 
 import ehsjax as ej
-from ehsjax._presets import make_controller
 
 CHANGED = {"pid": {"Kp": 450.0}, "bsc": {"kappa1": 450.0}, "proposed": {"kappa1": 450.0},
            "proposed-revised": {"kappa1": 450.0}}
@@ -28,7 +27,7 @@ def main():
     plant = ej.ehs_preset("paper")
     rows = []
     for name in a.controllers.split(","):
-        c = make_controller(name, plant)
+        c = ej.make_controller(name, plant)
         t0 = time.perf_counter()
         s = ej.simulate(plant, c, t1=a.t1)
         first = time.perf_counter() - t0

@@ -41,7 +41,7 @@ PLANT_NAMES = ("L", "A1", "A2", "m", "b1", "b2", "b3", "Fext", "beta", "V10", "V
 PAPER_REFERENCE = {"offset": 0.25, "sines": [{"amplitude": 0.2, "frequency_hz": 0.5, "phase": 0.0}]}
 
 
-# ---- the two smooth stand-ins (ehsjax._math) ---------------------------------------
+# ---- the two smooth stand-ins (as in the ehsjax core) -----------------------------------
 def odd_power(z: float, iota: float, eps: float) -> float:
     """`sign(z)|z|^iota`, regularised: `z (z^2 + eps^2)^((iota - 1)/2)`."""
     return z * (z * z + eps * eps) ** (0.5 * (iota - 1.0))

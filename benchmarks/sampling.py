@@ -7,7 +7,7 @@
 For each controller on preset `paper` (reference 0.25 + 0.2 sin(pi t)):
 
 - the continuous-time loop (`ehsjax.simulate`) as the Ts -> 0 baseline;
-- `ehsjax._sampled.simulate_sampled` with a zero-order hold at each `Ts` (no noise),
+- `ehsjax.simulate_sampled` with a zero-order hold at each `Ts` (no noise),
   for each way of updating the controller's internal states (`continuous`:
   integrated between samples on the held sample and held u; `euler`: once per sample);
 - at `--noise-ts`, the noise bounds (uniform on [-noise, noise] m added to the
@@ -28,16 +28,13 @@ import jax
 import numpy as np
 
 import ehsjax as ej
-from ehsjax._metrics import RESULT_CODES
-from ehsjax._presets import make_controller
-from ehsjax._sampled import sampled_batch, simulate_sampled
 
 
 def _row(controller, kind, Ts, noise, metrics, code, steps, wall, update=None):
     ok = code == 0
     return {
         "controller": controller, "kind": kind, "update": update, "Ts": Ts, "noise": noise, "result": int(code),
-        "status": "ok" if ok else ("diverged" if code == 1 else RESULT_CODES[int(code)]),
+        "status": "ok" if ok else ("diverged" if code == 1 else ej.RESULT_CODES[int(code)]),
         "max_abs_error_steady": float(metrics["max_abs_error_steady"]) if ok else None,
         "rms_error_steady": float(metrics["rms_error_steady"]) if ok else None,
         "peak_abs_error_transient": float(metrics["peak_abs_error_transient"]) if ok else None,
@@ -96,7 +93,7 @@ def main():
     rows = []
     t_all = time.perf_counter()
     for name in names:
-        c = make_controller(name, plant)
+        c = ej.make_controller(name, plant)
         if not a.no_continuous:
             t0 = time.perf_counter()
             s = ej.simulate(plant, c, t1=a.t1)
@@ -106,7 +103,7 @@ def main():
         for upd in updates:
             for Ts in ts_list:
                 t0 = time.perf_counter()
-                s = simulate_sampled(plant, c, t1=a.t1, Ts=Ts, controller_update=upd)
+                s = ej.simulate_sampled(plant, c, t1=a.t1, Ts=Ts, controller_update=upd)
                 rows.append(_row(name, "sampled", Ts, 0.0, s.metrics, s.result, s.stats["num_steps"],
                                  time.perf_counter() - t0, upd))
                 rows[-1].update(_probe(s))
@@ -114,7 +111,7 @@ def main():
             noisy = [v for v in noise_list if v > 0]
             if noisy:
                 t0 = time.perf_counter()
-                b = sampled_batch(plant, c, t1=a.t1, Ts=a.noise_ts, noises=noisy, controller_update=upd)
+                b = ej.sampled_batch(plant, c, t1=a.t1, Ts=a.noise_ts, noises=noisy, controller_update=upd)
                 wall = time.perf_counter() - t0
                 for i, nz in enumerate(noisy):
                     m = {k: v[i] for k, v in b["metrics"].items()}

@@ -14,7 +14,6 @@ import time
 import numpy as np
 
 import ehsjax as ej
-from ehsjax._presets import make_controller
 
 CANDIDATES = {
     "tsit5 rtol 1e-7": ej.Solver("tsit5", dt=1e-7, rtol=1e-7, atol=1e-9),
@@ -34,16 +33,16 @@ def main():
     plant = ej.ehs_preset("paper")
     out = {"t1": a.t1, "reference": ej.REFERENCE_SOLVER.describe(), "results": []}
     for name in a.controllers.split(","):
-        c = make_controller(name, plant)
+        c = ej.make_controller(name, plant)
         t0 = time.perf_counter()
-        ref = ej.simulate(plant, c, t1=a.t1, solver=ej.REFERENCE_SOLVER)
+        ref = ej.simulate(plant, c, t1=a.t1, options=ej.Options(solver=ej.REFERENCE_SOLVER))
         ref_s = time.perf_counter() - t0
         for label, solver in CANDIDATES.items():
             t0 = time.perf_counter()
-            s = ej.simulate(plant, c, t1=a.t1, solver=solver)
+            s = ej.simulate(plant, c, t1=a.t1, options=ej.Options(solver=solver))
             first = time.perf_counter() - t0
             t0 = time.perf_counter()
-            s = ej.simulate(plant, c, t1=a.t1, solver=solver)
+            s = ej.simulate(plant, c, t1=a.t1, options=ej.Options(solver=solver))
             warm = time.perf_counter() - t0
             d = np.abs(s.error_metric - ref.error_metric)
             row = {

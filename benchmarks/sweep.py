@@ -171,15 +171,13 @@ def main(argv=None):
     import jax.monitoring
 
     import ehsjax as ej
-    from ehsjax._presets import make_controller
-    from ehsjax._sweep import sweep
-
+    
     timer = CompileTimer()
     jax.monitoring.register_event_duration_secs_listener(timer)
 
     plant = ej.ehs_preset("paper")
     reference = ej.paper_reference()
-    base = make_controller(args.controller, plant)
+    base = ej.make_controller(args.controller, plant)
     names = SWEPT[args.controller]
     params = sample_gains(base.gains(), names, args.n, args.seed)
     if args.solver == "adaptive":
@@ -187,7 +185,7 @@ def main(argv=None):
     else:
         solver = ej.Solver("tsit5", dt=args.dt)
     chunk = min(args.chunk_size, args.n)
-    kw = dict(t1=args.t1, solver=solver, chunk_size=args.chunk_size, progress=False, with_margins=False)
+    kw = dict(t1=args.t1, options=ej.Options(solver=solver), chunk_size=args.chunk_size, progress=False, with_margins=False)
 
     def config(i):
         return {k: float(v[i]) for k, v in params.items()}
@@ -196,13 +194,13 @@ def main(argv=None):
     print(f"[sweep] cold chunk of {chunk} ({args.controller}, {solver.text()}, t1={args.t1})", file=sys.stderr)
     timer.active = True
     t0 = time.perf_counter()
-    sweep(plant, base, {k: v[:chunk] for k, v in params.items()}, **kw)
+    ej.sweep(plant, base, {k: v[:chunk] for k, v in params.items()}, **kw)
     cold_chunk_s = time.perf_counter() - t0
     compile_events = dict(timer.events)
     compile_s_jax = timer.total()
     timer.events = {}
     print(f"[sweep] warm run of {args.n}", file=sys.stderr)
-    res = sweep(plant, base, params, **kw)
+    res = ej.sweep(plant, base, params, **kw)
     timer.active = False
     recompiled = timer.total() > 0.0
     run_s = float(res.meta["wall_time_s"])
@@ -219,11 +217,11 @@ def main(argv=None):
     if k_unb > 0 or k_sci > 0:
         print("[unbatched] warm-up compile", file=sys.stderr)
         t0 = time.perf_counter()
-        sims[0] = ej.simulate(plant, base.with_gains(config(0)), reference, t1=args.t1, solver=solver)
+        sims[0] = ej.simulate(plant, base.with_gains(config(0)), reference, t1=args.t1, options=ej.Options(solver=solver))
         unbatched_warmup_s = time.perf_counter() - t0
         for i in range(k_unb):
             t0 = time.perf_counter()
-            sims[i] = ej.simulate(plant, base.with_gains(config(i)), reference, t1=args.t1, solver=solver)
+            sims[i] = ej.simulate(plant, base.with_gains(config(i)), reference, t1=args.t1, options=ej.Options(solver=solver))
             unbatched_times.append(time.perf_counter() - t0)
         print(f"[unbatched] {k_unb} configs: {np.round(unbatched_times, 3).tolist()} s", file=sys.stderr)
     else:
@@ -239,7 +237,7 @@ def main(argv=None):
     scipy_times, per_config = [], []
     for i in range(k_sci):
         if i not in sims:  # trajectories for the comparison only (not timed)
-            sims[i] = ej.simulate(plant, base.with_gains(config(i)), reference, t1=args.t1, solver=solver)
+            sims[i] = ej.simulate(plant, base.with_gains(config(i)), reference, t1=args.t1, options=ej.Options(solver=solver))
         c = base.with_gains(config(i))
         pp, gains = peer.peer_parameters(plant, c, reference)
         s = sims[i]
@@ -269,7 +267,7 @@ def main(argv=None):
     if not args.no_self_check and 0 in sims and sims[0].result == 0:
         tight = ej.Solver("tsit5", dt=1e-7, rtol=1e-11, atol=1e-13)
         print("[self-check] config 0 with", tight.text(), file=sys.stderr)
-        st = ej.simulate(plant, base.with_gains(config(0)), reference, t1=args.t1, solver=tight)
+        st = ej.simulate(plant, base.with_gains(config(0)), reference, t1=args.t1, options=ej.Options(solver=tight))
         if st.result == 0:
             self_check = {"tight_solver": tight.describe(), **compare(st.t_metric, sims[0].error_metric,
                                                                       st.error_metric, st.u_metric)}

@@ -2,55 +2,111 @@
 
 Importing ehsjax turns on float64 (`jax_enable_x64`): the EHS mixes pressures of
 1e7 Pa with position errors of 1e-7 m and time scales from 1e-6 s to seconds.
+Figures are in `ehsjax.plot`.
 """
+
+import importlib.metadata as _metadata
 
 import jax as _jax
 
 _jax.config.update("jax_enable_x64", True)
 
+# Public names, sorted by the module that defines them (batch work, certificate,
+# controllers, core, designs, loops, plants).
+
+from ._app._certificate_table import format_certificate as format_certificate
+from ._app._progress import progress_bar as progress_bar
+from ._app._reproduce import run_reproduce as run_reproduce
+from ._app._tables import format_evaluation as format_evaluation
+from ._app._tables import format_montecarlo as format_montecarlo
+from ._app._tables import format_reproduce as format_reproduce
+from ._batch._falsify import FalsificationResult as FalsificationResult
+from ._batch._falsify import falsify as falsify
+from ._batch._generalise import HELD_OUT_REFERENCES as HELD_OUT_REFERENCES
+from ._batch._generalise import evaluate_generalisation as evaluate_generalisation
+from ._batch._montecarlo import MC_PARAMETERS as MC_PARAMETERS
+from ._batch._montecarlo import MonteCarloResult as MonteCarloResult
+from ._batch._montecarlo import montecarlo as montecarlo
+from ._batch._params import configure as configure
+from ._batch._params import grid as grid
+from ._batch._params import random_samples as random_samples
+from ._batch._params import resolve as resolve
+from ._batch._robust_tune import RobustTuneResult as RobustTuneResult
+from ._batch._robust_tune import tune_robust as tune_robust
+from ._batch._scenario import ScenarioCertificate as ScenarioCertificate
+from ._batch._scenario import scenario_certificate as scenario_certificate
+from ._batch._scenario import scenario_sample_size as scenario_sample_size
+from ._batch._scenario import violation_bound as violation_bound
+from ._batch._spec import Spec as Spec
+from ._batch._sweep import SweepResult as SweepResult
+from ._batch._sweep import sweep as sweep
+from ._batch._tune import DEFAULT_TUNE_PARAMS as DEFAULT_TUNE_PARAMS
+from ._batch._tune import CostWeights as CostWeights
+from ._batch._tune import TuneResult as TuneResult
+from ._batch._tune import rollout_terms as rollout_terms
+from ._batch._tune import tune as tune
 from ._certificate import Certificate as Certificate
 from ._certificate import certify as certify
 from ._certificate import margins as margins
 from ._certificate import margins_of as margins_of
-from ._closed_loop import DEFAULT_SOLVER as DEFAULT_SOLVER
-from ._closed_loop import REFERENCE_SOLVER as REFERENCE_SOLVER
-from ._closed_loop import Bounds as Bounds
-from ._closed_loop import Simulation as Simulation
-from ._closed_loop import Solver as Solver
-from ._closed_loop import rollout as rollout
-from ._closed_loop import simulate as simulate
+from ._controller import ADRC as ADRC
 from ._controller import PID as PID
 from ._controller import AbstractController as AbstractController
 from ._controller import Backstepping as Backstepping
 from ._controller import Proposed as Proposed
-from ._controller import paper_bases as paper_bases
-from ._controller import paper_proposed as paper_proposed
-from ._metrics import METRIC_NAMES as METRIC_NAMES
-from ._metrics import RESULT_CODES as RESULT_CODES
+from ._core._metrics import METRIC_NAMES as METRIC_NAMES
+from ._core._observer import NDSODesign as NDSODesign
+from ._core._rbf import GaussianRBF as GaussianRBF
+from ._core._reference import SineSumReference as SineSumReference
+from ._core._reference import paper_reference as paper_reference
+from ._core._results import RESULT_CODES as RESULT_CODES
+from ._designs import CONTROLLER_NOTES as CONTROLLER_NOTES
+from ._designs import CONTROLLERS as CONTROLLERS
+from ._designs import PAPER_REPORTED as PAPER_REPORTED
+from ._designs import PLANT_MODELS as PLANT_MODELS
+from ._designs import force_limit as force_limit
+from ._designs import make_controller as make_controller
+from ._designs import make_plant as make_plant
+from ._designs import paper_bases as paper_bases
+from ._designs import paper_proposed as paper_proposed
+from ._designs import valve_bases as valve_bases
+from ._designs import valve_proposed as valve_proposed
+from ._loop._analysis import estimation_errors as estimation_errors
+from ._loop._analysis import true_terms_along as true_terms_along
+from ._loop._continuous import Simulation as Simulation
+from ._loop._continuous import rollout as rollout
+from ._loop._continuous import simulate as simulate
+from ._loop._continuous import vector_field as vector_field
+from ._loop._options import DEFAULT_OPTIONS as DEFAULT_OPTIONS
+from ._loop._options import DEFAULT_SOLVER as DEFAULT_SOLVER
+from ._loop._options import REFERENCE_SOLVER as REFERENCE_SOLVER
+from ._loop._options import Bounds as Bounds
+from ._loop._options import Options as Options
+from ._loop._options import Solver as Solver
+from ._loop._options import metric_grid as metric_grid
+from ._loop._sampled import SampledSimulation as SampledSimulation
+from ._loop._sampled import sampled_batch as sampled_batch
+from ._loop._sampled import simulate_sampled as simulate_sampled
 from ._plant import EHS as EHS
+from ._plant import PRESET_NOTES as PRESET_NOTES
 from ._plant import PRESETS as PRESETS
 from ._plant import AbstractPlant as AbstractPlant
 from ._plant import ChainPlant as ChainPlant
-from ._plant import ehs_preset as ehs_preset
-from ._montecarlo import montecarlo as montecarlo
 from ._plant import EHSValve as EHSValve
+from ._plant import ehs_preset as ehs_preset
 from ._plant import ehs_valve_preset as ehs_valve_preset
-from ._plant import valve_bases as valve_bases
-from ._plant import valve_proposed as valve_proposed
-from ._presets import CONTROLLERS as CONTROLLERS
-from ._presets import make_controller as make_controller
-from ._rbf import GaussianRBF as GaussianRBF
-from ._reference import SineSumReference as SineSumReference
-from ._reference import paper_reference as paper_reference
-from ._sampled import SampledSimulation as SampledSimulation
-from ._sampled import sampled_batch as sampled_batch
-from ._sampled import simulate_sampled as simulate_sampled
-from ._sweep import SweepResult as SweepResult
-from ._sweep import grid as grid
-from ._sweep import random_samples as random_samples
-from ._sweep import sweep as sweep
-from ._tune import CostWeights as CostWeights
-from ._tune import TuneResult as TuneResult
-from ._tune import tune as tune
+from ._plant import leakage_time_constant as leakage_time_constant
 
-__version__ = "0.1.0"
+try:
+    __version__ = _metadata.version("ehsjax")
+except _metadata.PackageNotFoundError:  # running from a source tree that is not installed
+    __version__ = "0.0.0+unknown"
+
+
+def __getattr__(name):
+    # `ehsjax.plot` (matplotlib) is imported on first use, so that `import ehsjax` stays light.
+    if name == "plot":
+        import importlib
+
+        return importlib.import_module(".plot", __name__)
+    raise AttributeError(f"module 'ehsjax' has no attribute {name!r}")

@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import ehsjax as ej
-from ehsjax._closed_loop import _vector_field
+from ehsjax._loop._continuous import _vector_field
 
 
 def random_state(key, plant, controller, reference, scale=0.3):

@@ -10,16 +10,17 @@ import numpy as np
 import pytest
 
 import ehsjax as ej
-from ehsjax._montecarlo import (
+from ehsjax._batch._montecarlo import (
     MC_PARAMETERS,
     check_montecarlo,
-    fig_montecarlo,
     montecarlo,
     parameter_box,
-    register_montecarlo,
 )
-from ehsjax._plant._ehs_valve import EHSValve, ehs_valve_preset, valve_proposed
-from ehsjax._sampled import held_rates, sampled_batch, simulate_sampled
+from ehsjax import EHSValve, ehs_valve_preset, valve_proposed
+from ehsjax._loop._sampled import sampled_batch, simulate_sampled
+
+
+OPT25 = ej.Options(metric_dt=2.5e-3)
 
 
 # ---- sampled data ----------------------------------------------------------------------
@@ -56,7 +57,7 @@ def _exact_zoh(Ts, n, y_meas=None):
 def test_zoh_is_exact_on_a_linear_plant(linear_loop):
     plant, pid, ref = linear_loop
     Ts, t1 = 0.01, 0.4
-    s = simulate_sampled(plant, pid, ref, t1, Ts, metric_dt=2.5e-3)
+    s = simulate_sampled(plant, pid, ref, t1, Ts, options=OPT25)
     assert s.result == 0 and s.meta["n_samples"] == 40
     xs, last = _exact_zoh(Ts, 40)
     np.testing.assert_allclose(s.samples["x"], xs, atol=1e-9)
@@ -67,7 +68,7 @@ def test_zoh_is_exact_on_a_linear_plant(linear_loop):
     # u is held: constant within each interval, equal to the sample's u
     np.testing.assert_allclose(s.u_metric[1:].reshape(40, 4), np.repeat(s.samples["u"][:, None], 4, 1))
     # the PID integral's rate is constant on an interval: a once-per-sample Euler update is exact too
-    e = simulate_sampled(plant, pid, ref, t1, Ts, metric_dt=Ts, controller_update="euler")
+    e = simulate_sampled(plant, pid, ref, t1, Ts, options=ej.Options(metric_dt=Ts), controller_update="euler")
     np.testing.assert_allclose(e.samples["x"], xs, atol=1e-9)
     np.testing.assert_allclose(e.samples["controller_state"]["integral"], s.samples["controller_state"]["integral"],
                                atol=1e-12)
@@ -76,9 +77,9 @@ def test_zoh_is_exact_on_a_linear_plant(linear_loop):
 def test_noise_is_bounded_seeded_and_enters_the_law(linear_loop):
     plant, pid, ref = linear_loop
     Ts, t1, nz = 0.01, 0.4, 1e-3
-    a = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=7, metric_dt=2.5e-3)
-    b = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=7, metric_dt=2.5e-3)
-    c = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=8, metric_dt=2.5e-3)
+    a = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=7, options=OPT25)
+    b = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=7, options=OPT25)
+    c = simulate_sampled(plant, pid, ref, t1, Ts, noise=nz, seed=8, options=OPT25)
     w = a.samples["y_meas"] - a.samples["x"][:, 0]
     assert np.all(np.abs(w) <= nz) and np.max(np.abs(w)) > 0.5 * nz
     np.testing.assert_array_equal(a.error_metric, b.error_metric)
@@ -88,7 +89,7 @@ def test_noise_is_bounded_seeded_and_enters_the_law(linear_loop):
     xs, _ = _exact_zoh(Ts, 40, y_meas=a.samples["y_meas"])
     np.testing.assert_allclose(a.samples["x"], xs, atol=1e-9)
     # identical under vmap (same seed): the batched core reproduces the single runs
-    bt = sampled_batch(plant, pid, ref, t1, Ts, noises=[nz, nz, 0.0], seeds=[7, 8, 0], metric_dt=2.5e-3)
+    bt = sampled_batch(plant, pid, ref, t1, Ts, noises=[nz, nz, 0.0], seeds=[7, 8, 0], options=OPT25)
     assert bt["result"].tolist() == [0, 0, 0]
     for k in ("max_abs_error_steady", "rms_error_steady"):
         assert bt["metrics"][k][0] == pytest.approx(a.metrics[k], rel=1e-9, abs=1e-14)
@@ -109,17 +110,17 @@ def test_tiny_Ts_approaches_the_continuous_loop():
 
 
 def test_held_rates_use_the_held_input():
-    from ehsjax._observer import ndso_rhs
+    from ehsjax._core._observer import ndso_rhs
 
     plant, ref = ej.ehs_preset("paper"), ej.paper_reference()
     x = jnp.array([0.1, 0.3, 4e6, 3e6])
     for c in (ej.PID(), ej.Backstepping(), ej.paper_proposed()):
         cs = jax.tree_util.tree_map(lambda a: a + 0.01, c.init(plant, ref))
         u, d = c(0.3, x, cs, plant, ref)
-        same = held_rates(c, 0.3, x, cs, u, plant, ref)
+        same = c.held_rates(0.3, x, cs, u, plant, ref)
         for a, b in zip(jax.tree_util.tree_leaves(d), jax.tree_util.tree_leaves(same), strict=True):
             np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12)
-        other = held_rates(c, 0.3, x, cs, u + 1.5, plant, ref)
+        other = c.held_rates(0.3, x, cs, u + 1.5, plant, ref)
         if "ndso" not in d:  # PID, BSC: the rates do not involve u
             for a, b in zip(jax.tree_util.tree_leaves(d), jax.tree_util.tree_leaves(other), strict=True):
                 np.testing.assert_array_equal(a, b)
@@ -190,7 +191,7 @@ class _ConstantInput(ej.AbstractController):
 
 def test_spool_is_first_order():
     p = ehs_valve_preset(tau_v=1.5e-3)
-    s = ej.simulate(p, _ConstantInput(), t1=0.01, save_dt=1e-3, metric_dt=1e-3, bounds=ej.Bounds(enabled=False))
+    s = ej.simulate(p, _ConstantInput(), t1=0.01, save_dt=1e-3, options=ej.Options(metric_dt=1e-3, bounds=ej.Bounds(enabled=False)))
     expect = float(p.k_v) * 2.0 * (1 - np.exp(-s.t / 1.5e-3))
     np.testing.assert_allclose(s.x[:, 4], expect, rtol=1e-7, atol=1e-9)
 
@@ -226,11 +227,9 @@ def test_montecarlo_validation():
 
 
 def test_montecarlo_tiny_run_and_cli(tmp_path):
-    from ehsjax._cli import _add_common, _add_solver
+    from ehsjax._app._cli import build_parser
 
-    parser = argparse.ArgumentParser()
-    sub = parser.add_subparsers(dest="command", required=True)
-    register_montecarlo(sub, _add_common, _add_solver)
+    parser = build_parser()
     out = tmp_path / "mc.npz"
     args = parser.parse_args(["montecarlo", "--controller", "pid", "--samples", "4", "--spread", "0.2", "--seed", "3",
                               "--t1", "0.5", "--out", str(out), "--plot", str(tmp_path / "mc.png")])
@@ -251,4 +250,4 @@ def test_montecarlo_tiny_run_and_cli(tmp_path):
     mc = montecarlo(plant, ej.PID(), 4, 0.2, 3, 0.5, progress=False)
     assert mc.table == table
     np.testing.assert_array_equal(mc.sweep.params["beta"], z["param_beta"])
-    assert fig_montecarlo(mc) is not None
+    assert ej.plot.fig_montecarlo(mc) is not None

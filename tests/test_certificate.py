@@ -11,17 +11,17 @@ import scipy.linalg as sl
 
 import ehsjax  # noqa: F401  (first: enables float64)
 from ehsjax import ChainPlant, Proposed, ehs_preset, paper_proposed
+from ehsjax._app._certificate_table import format_certificate as format_table
 from ehsjax._certificate import (
     Certificate,
     _search,
     certify,
-    format_table,
     lyapunov_solve,
     margins,
     settling_time_bound,
     ultimate_bound,
 )
-from ehsjax._observer import observer_matrix
+from ehsjax._core._observer import observer_matrix
 
 IOTA = 0.6
 

@@ -5,7 +5,7 @@ import json
 import numpy as np
 import pytest
 
-from ehsjax._cli import main
+from ehsjax._app._cli import main
 
 
 def test_simulate_writes_the_documented_npz(tmp_path, capsys):

@@ -50,20 +50,20 @@ def test_records_say_how_numbers_were_obtained(bsc_run):
 
 
 def test_default_solver_matches_tight_reference_pid(plant, pid_run):
-    ref = ej.simulate(plant, ej.PID(), t1=4.0, solver=ej.REFERENCE_SOLVER)
+    ref = ej.simulate(plant, ej.PID(), t1=4.0, options=ej.Options(solver=ej.REFERENCE_SOLVER))
     assert ref.metrics["success"]
     assert np.max(np.abs(pid_run.error_metric - ref.error_metric)) < 1e-8
 
 
 @pytest.mark.slow
 def test_default_solver_matches_tight_reference_bsc(plant, bsc_run):
-    ref = ej.simulate(plant, ej.Backstepping(), t1=4.0, solver=ej.REFERENCE_SOLVER)
+    ref = ej.simulate(plant, ej.Backstepping(), t1=4.0, options=ej.Options(solver=ej.REFERENCE_SOLVER))
     assert ref.metrics["success"]
     assert np.max(np.abs(bsc_run.error_metric - ref.error_metric)) < 1e-8
 
 
 def test_new_gains_do_not_recompile(plant):
-    from ehsjax._closed_loop import _simulate_jit
+    from ehsjax._loop._continuous import _simulate_jit
 
     ej.simulate(plant, ej.PID(), t1=0.2)
     before = _simulate_jit._cached._cache_size()

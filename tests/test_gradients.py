@@ -6,10 +6,10 @@ import numpy as np
 import pytest
 
 import ehsjax as ej
-from ehsjax._closed_loop import metric_grid
-from ehsjax._presets import make_controller
-from ehsjax._sweep import resolve
-from ehsjax._tune import lower_bound, rollout_terms, tune
+from ehsjax._loop._options import metric_grid
+from ehsjax._designs import make_controller
+from ehsjax._batch._params import resolve
+from ehsjax._batch._tune import lower_bound, rollout_terms, tune
 
 
 def _cost(plant, controller, names, t1, ts_dt=5e-4):
@@ -18,7 +18,7 @@ def _cost(plant, controller, names, t1, ts_dt=5e-4):
     ref = ej.paper_reference()
 
     def f(v):
-        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, ej.DEFAULT_SOLVER,
+        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, ej.Options(bounds=ej.Bounds(enabled=False)),
                                                      (t1 / 2, t1))
         return jnp.log(tr)
 

@@ -9,7 +9,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import ehsjax as ej
-from ehsjax._math import odd_power
+from ehsjax._core._math import odd_power
 
 
 def _expected_zdot(z, kappa, eta, iota, eps, g):

@@ -10,8 +10,8 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 import ehsjax as ej
-from ehsjax._closed_loop import _vector_field
-from ehsjax._presets import make_controller
+from ehsjax._loop._continuous import _vector_field
+from ehsjax._designs import make_controller
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "numpy_peer.py"
 _spec = importlib.util.spec_from_file_location("numpy_peer", _PATH)

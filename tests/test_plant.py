@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import ehsjax as ej
-from ehsjax._math import odd_power, parse_iota, signed_sqrt
+from ehsjax._core._math import odd_power, parse_iota, signed_sqrt
 from ehsjax._plant import EHS_PARAMETERS, PRESETS
 
 

@@ -9,7 +9,9 @@ import numpy as np
 import pytest
 
 import ehsjax as ej
-from ehsjax._sweep import _batched, grid, parse_range, random_samples, sweep
+from ehsjax._app._cli._sweep import parse_range
+from ehsjax._batch._params import grid, random_samples
+from ehsjax._batch._sweep import _batched, sweep
 
 
 @pytest.fixture(scope="module")
@@ -79,7 +81,7 @@ def test_ranges():
 _TWO_DEVICE_SCRIPT = r"""
 import json, numpy as np, jax
 import ehsjax as ej
-from ehsjax._sweep import sweep
+from ehsjax._batch._sweep import sweep
 assert len(jax.devices()) == 2, jax.devices()
 p = ej.ehs_preset("paper")
 prm = {"Kp": np.array([300.0, 400.0, 500.0, 600.0]), "Kd": np.array([0.01, 0.02, 0.01, 0.0])}

@@ -8,9 +8,9 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._filter import command_filtered_backstepping
-from .._math import check_iota, parse_iota
-from .._validate import check_finite, check_positive
+from .._core._filter import command_filtered_backstepping
+from .._core._math import check_iota, parse_iota
+from .._core._validate import check_finite, check_positive
 from ._base import AbstractController
 
 
@@ -43,6 +43,7 @@ class Backstepping(AbstractController):
 
     name: ClassVar[str] = "bsc"
     vector_gains: ClassVar[tuple[str, ...]] = ("kappa", "eta", "tau", "vlimit", "z_eps")
+    has_iota: ClassVar[bool] = True
     scalar_gains: ClassVar[tuple[str, ...]] = ("g_floor",)
 
     kappa: Float[Array, " n"]
@@ -62,7 +63,9 @@ class Backstepping(AbstractController):
         vlimit=jnp.inf,
         z_eps=1e-9,
         g_floor=0.05,
+        label: str = "bsc",
     ):
+        self.label = str(label)
         kappa = jnp.asarray(kappa, dtype=jnp.float64)
         if kappa.ndim != 1 or kappa.shape[0] < 2:
             raise ValueError(f"kappa must have one entry per step (n >= 2); got {kappa.shape}")
@@ -124,8 +127,7 @@ class Backstepping(AbstractController):
 
 
 def _g_last_nominal(plant, xs):
-    if hasattr(plant, "g3_nominal"):
-        return plant.g3_nominal(xs[0])
+    # The last known g is the one at nominal conditions (for the EHS: g3 at P1 = P2 = (Ps + Pt)/2).
     return plant.known_g(xs[0], xs)[-1]
 
 

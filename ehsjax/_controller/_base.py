@@ -10,7 +10,7 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
-from .._math import parse_iota
+from .._core._math import parse_iota
 
 
 class AbstractController(eqx.Module):
@@ -33,6 +33,14 @@ class AbstractController(eqx.Module):
     scalar_gains: ClassVar[tuple[str, ...]] = ()
     # Field name -> public gain name (e.g. `lam` -> `lambda`).
     gain_alias: ClassVar[dict[str, str]] = {}
+    # True for laws with the finite-time exponent `iota` (a static `iota_pq` field).
+    has_iota: ClassVar[bool] = False
+    # The design's name (`ehsjax.CONTROLLERS`) when built by `make_controller`.
+    label: str = eqx.field(static=True, default="", kw_only=True)
+
+    def display_name(self) -> str:
+        """The design name (`label`), else the law's `name`: what messages and records call it."""
+        return self.label or self.name
 
     @abc.abstractmethod
     def init(self, plant, reference):
@@ -46,6 +54,23 @@ class AbstractController(eqx.Module):
         u, _ = self(t, x, state, plant, reference)
         return {"u": u}
 
+    # ---- what loops, analyses and certificates may ask of a controller ------------
+    # Whether `diagnostics` carries state estimates `xhat` (in the plant's
+    # strict-feedback coordinates), with `theta_hat`, `phi_hat`, `positive_part`.
+    estimates_state: ClassVar[bool] = False
+
+    def held_rates(self, t, x_meas, state, u_held, plant, reference):
+        """Internal-state rates between samples of a sampled-data loop, where the
+        plant receives the held `u_held` instead of this law's `u` (see
+        `ehsjax.simulate_sampled`). Default: the rates do not involve `u`."""
+        return self(t, x_meas, state, plant, reference)[1]
+
+    def observer_design(self):
+        """The NDSO design the conditions (72) are stated for (an
+        `NDSODesign`), or None when this controller has none."""
+        return None
+
+
     # ---- named gains -----------------------------------------------------------
     def gain_names(self) -> list[str]:
         names = []
@@ -55,7 +80,7 @@ class AbstractController(eqx.Module):
             pub = self.gain_alias.get(f, f)
             names += [f"{pub}{k + 1 + offset}" for k in range(n)]
         names += list(self.scalar_gains)
-        if hasattr(self, "iota_pq"):
+        if self.has_iota:
             names.append("iota")
         return names
 
@@ -74,7 +99,7 @@ class AbstractController(eqx.Module):
                 out[f"{pub}{k + 1 + off}"] = float(v)
         for f in self.scalar_gains:
             out[f] = float(np.asarray(getattr(self, f)))
-        if hasattr(self, "iota_pq"):
+        if self.has_iota:
             p, q = self.iota_pq
             out["iota"] = f"{p}/{q}"
         return out
@@ -85,7 +110,7 @@ class AbstractController(eqx.Module):
         unknown = [k for k in gains if k not in known]
         if unknown:
             raise ValueError(
-                f"unknown gain name(s) {unknown} for controller {self.name!r}; known: {sorted(known)}"
+                f"unknown gain name(s) {unknown} for controller {self.display_name()!r}; known: {sorted(known)}"
             )
         new = self
         for key, value in gains.items():

@@ -4,10 +4,11 @@ from __future__ import annotations
 
 from typing import ClassVar
 
+import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._validate import check_positive
+from .._core._validate import check_positive
 from ._base import AbstractController
 
 
@@ -26,7 +27,8 @@ class PID(AbstractController):
     Ki: Float[Array, ""]
     Kd: Float[Array, ""]
 
-    def __init__(self, Kp=500.0, Ki=1e4, Kd=0.01):
+    def __init__(self, Kp=500.0, Ki=1e4, Kd=0.01, label: str = "pid"):
+        self.label = str(label)
         self.Kp = jnp.asarray(Kp, dtype=jnp.float64)
         self.Ki = jnp.asarray(Ki, dtype=jnp.float64)
         self.Kd = jnp.asarray(Kd, dtype=jnp.float64)

@@ -8,11 +8,11 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._filter import command_filtered_backstepping
-from .._math import check_iota, parse_iota
-from .._observer import NDSOState, ndso_rhs, observer_gains, observer_matrix, phi_hat
-from .._rbf import GaussianRBF, positive_part
-from .._validate import check_finite, check_positive
+from .._core._filter import command_filtered_backstepping
+from .._core._math import check_iota, parse_iota
+from .._core._observer import NDSODesign, NDSOState, ndso_rhs, observer_gains, observer_matrix, phi_hat
+from .._core._rbf import GaussianRBF, positive_part
+from .._core._validate import check_finite, check_positive
 from ._backstepping import _check_order, _vec
 from ._base import AbstractController
 
@@ -63,6 +63,7 @@ class Proposed(AbstractController):
     vector_gains: ClassVar[tuple[str, ...]] = (
         "kappa", "eta", "gamma", "lam", "theta0", "omega", "l_coeff", "tau", "vlimit", "z_eps",
     )
+    has_iota: ClassVar[bool] = True
     scalar_gains: ClassVar[tuple[str, ...]] = ("delta", "sigma")
     gain_alias: ClassVar[dict[str, str]] = {"lam": "lambda"}
 
@@ -103,7 +104,9 @@ class Proposed(AbstractController):
         project_theta=True,
         adaptive_law="norm",
         model=None,
+        label: str = "proposed",
     ):
+        self.label = str(label)
         kappa = jnp.asarray(kappa, dtype=jnp.float64)
         if kappa.ndim != 1 or kappa.shape[0] < 2:
             raise ValueError(f"kappa must have one entry per step (n >= 2); got {kappa.shape}")
@@ -161,6 +164,27 @@ class Proposed(AbstractController):
     def iota(self) -> float:
         p, q = self.iota_pq
         return p / q
+
+    estimates_state: ClassVar[bool] = True
+
+    def observer_design(self) -> NDSODesign:
+        known = (self.omega == 0) & (self.gamma == 0) & (self.lam == 0)
+        known = known & jnp.asarray([b is None for b in self.bases])
+        return NDSODesign(self.kappa, self.eta, tuple(self.iota_pq), self.gamma, self.lam, self.theta0,
+                          self.omega, self.l_coeff, self.delta, self.sigma, known)
+
+    def held_rates(self, t, x_meas, state, u_held, plant, reference):
+        """Between samples the NDSO is driven by the applied `u_held`, not by the `u`
+        this law gives at `(t, x_meas, state)`: in (18), (21) `u` enters only through
+        `g_n u` in the last channel, so `xhat_n' += g_n (u_held - u)` and
+        `eps_hat_n' -= omega_n g_n (u_held - u)` (with the known `g_n` this controller uses)."""
+        u_int, dcs = self(t, x_meas, state, plant, reference)
+        y = plant.to_strict_feedback(x_meas)[0]
+        g_n = (plant if self.model is None else self.model).known_g(y, state["ndso"].xhat)[-1]
+        delta = g_n * (u_held - u_int)
+        nd = dcs["ndso"]
+        nd = NDSOState(nd.xhat.at[-1].add(delta), nd.eps_hat.at[-1].add(-self.omega[-1] * delta))
+        return {**dcs, "ndso": nd}
 
     def observer_gains(self):
         """`l_k(delta) / sigma`."""
@@ -246,7 +270,7 @@ class Proposed(AbstractController):
 def _check_hurwitz(c: Proposed):
     import numpy as np
 
-    from .._validate import concrete
+    from .._core._validate import concrete
 
     l_coeff, delta, sigma = concrete(c.l_coeff), concrete(c.delta), concrete(c.sigma)
     if l_coeff is None or delta is None or sigma is None:
@@ -260,44 +284,3 @@ def _check_hurwitz(c: Proposed):
             f"observer matrix A of (25) with l_coeff={l_coeff.tolist()}, delta={float(delta)} is not "
             f"Hurwitz (eigenvalues {np.round(eig, 6).tolist()}); the NDSO would diverge"
         )
-
-
-def paper_bases() -> tuple[GaussianRBF | None, ...]:
-    """The networks of Section 5: none at step 1; 5 nodes on `(x1, xhat2)` at step 2
-    (centres `[-2..2]` in both inputs, width 2); 9 nodes on `(x1, xhat2, xhat3)` at
-    step 3 (centres `[-2..2]` by 0.5 in the first two, `1e3 [-1..1]` by 0.25 in the
-    third, width 20)."""
-    c2 = jnp.linspace(-2.0, 2.0, 5)
-    c3 = jnp.linspace(-2.0, 2.0, 9)
-    c33 = 1e3 * jnp.linspace(-1.0, 1.0, 9)
-    return (
-        None,
-        GaussianRBF((0, 1), jnp.stack([c2, c2]), 2.0),
-        GaussianRBF((0, 1, 2), jnp.stack([c3, c3, c33]), 20.0),
-    )
-
-
-def paper_proposed(**overrides) -> Proposed:
-    """The proposed controller with every gain of Section 5.
-
-    `kappa = (500, 300, 1500)`, `eta = (2, 1, 1)`, `iota = 3/5`; `gamma = (0, 2e3,
-    2e4)`, `lambda = (0, 5e-4, 5e-4)`, `theta0 = (0, 10, 2e5)`; NDSO `sigma = 1`,
-    `delta = 2000`, `l = (3 delta, 3 delta^2, delta^3)`, `omega = (0, 15, 150)`;
-    filters `1e-4`.
-    """
-    kw = dict(
-        kappa=(500.0, 300.0, 1500.0),
-        eta=(2.0, 1.0, 1.0),
-        gamma=(0.0, 2e3, 2e4),
-        lam=(0.0, 5e-4, 5e-4),
-        theta0=(0.0, 10.0, 2e5),
-        omega=(0.0, 15.0, 150.0),
-        l_coeff=(3.0, 3.0, 1.0),
-        delta=2000.0,
-        sigma=1.0,
-        bases=paper_bases(),
-        iota=(3, 5),
-        tau=1e-4,
-    )
-    kw.update(overrides)
-    return Proposed(**kw)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import abc
+import dataclasses
 
 import equinox as eqx
 from jaxtyping import Array, Bool, Float
@@ -67,3 +68,16 @@ class AbstractPlant(eqx.Module):
     def parameters(self) -> dict[str, float]:
         """Every physical parameter by name (for records and overrides)."""
         return {}
+
+    def parameter_where(self, name: str):
+        """Where parameter `name` lives in this pytree, as a function for
+        `equinox.tree_at` (sweeps and Monte Carlo set parameters under `vmap`
+        through it). Raises ValueError for a name that is not a scalar field."""
+        fields = {f.name for f in dataclasses.fields(self)}
+        if name not in fields or name not in self.parameter_names():
+            raise ValueError(f"{type(self).__name__} has no parameter {name!r}; known: {sorted(self.parameter_names())}")
+        return lambda p: getattr(p, name)
+
+    def parameter_names(self) -> tuple[str, ...]:
+        """The names of `parameters()` (static: usable inside a trace)."""
+        return tuple(self.parameters())

@@ -8,7 +8,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._validate import check_finite, check_positive
+from .._core._validate import check_finite, check_positive
 from ._base import AbstractPlant
 
 

@@ -7,8 +7,8 @@ import math
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._math import signed_sqrt
-from .._validate import check_finite, check_positive
+from .._core._math import signed_sqrt
+from .._core._validate import check_finite, check_positive
 from ._base import AbstractPlant
 
 # The paper's symbol names, in the order of Section 5, with units.
@@ -190,7 +190,10 @@ class EHS(AbstractPlant):
         return ~jnp.all(jnp.isfinite(x)) | out_of_stroke
 
     def parameters(self) -> dict[str, float]:
-        return {k: float(getattr(self, k)) for k in list(EHS_PARAMETERS) + list(EHS_EXTRA_PARAMETERS)}
+        return {k: float(getattr(self, k)) for k in self.parameter_names()}
+
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(EHS_PARAMETERS) + tuple(EHS_EXTRA_PARAMETERS)
 
     def replace(self, **params) -> EHS:
         """A copy with some parameters changed (validated like the constructor)."""
@@ -227,7 +230,7 @@ PRESETS: dict[str, dict[str, float]] = {
     "paper-as-printed": dict(_AS_PRINTED),
     # The printed leakage read per bar: 1.8e-8 m^3/s/bar = 1.8e-13 m^3/s/Pa. With the
     # printed 1.8e-8 m^3/s/Pa the leakage time constant is about 2 microseconds and the
-    # cylinder can barely hold the 10 N load (see docs/presets.md and README).
+    # cylinder can barely hold the 10 N load (see docs/model.md, "Presets and the leakage coefficient").
     "paper": {**_AS_PRINTED, "Ct": 1.8e-13},
 }
 

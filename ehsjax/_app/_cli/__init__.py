@@ -1,0 +1,43 @@
+"""The `ehsjax` command line: simulate, reproduce, sweep, certify, tune, montecarlo."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+from . import _certify, _montecarlo, _reproduce, _simulate, _sweep, _tune
+from ._common import CLIError
+
+# The one table of commands: name -> module with HELP, add_arguments(parser), run(args).
+COMMANDS = {
+    "simulate": _simulate,
+    "reproduce": _reproduce,
+    "sweep": _sweep,
+    "certify": _certify,
+    "tune": _tune,
+    "montecarlo": _montecarlo,
+}
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(prog="ehsjax", description=__doc__)
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name, module in COMMANDS.items():
+        p = sub.add_parser(name, help=module.HELP)
+        module.add_arguments(p)
+        p.set_defaults(func=module.run)
+    return parser
+
+
+def main(argv=None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return args.func(args)
+    except (CLIError, ValueError) as e:
+        print(f"ehsjax {args.command}: error: {e}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,62 @@
+"""`ehsjax simulate`: one closed loop, saved as .npz."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from ..._core._results import RESULT_CODES
+from ..._loop._analysis import estimation_errors, true_terms_along
+from ..._loop._continuous import simulate
+from ..._loop._options import check_horizon
+from .._io import atomic_write
+from ._common import CLIError, add_common, add_solver, fmt, how, options_from, setup
+
+HELP = "simulate one closed loop and save it as .npz"
+
+
+def add_arguments(p):
+    add_common(p)
+    add_solver(p)
+    p.add_argument("--t1", type=float, default=4.0, help="horizon [s] (default 4)")
+    p.add_argument("--out", required=True, help="FILE.npz (trajectory, metrics, meta)")
+
+
+def _arrays(plant, controller, sim, meta):
+    arrays = {"t": sim.t, "x": sim.x, "u": sim.u, "x1d": sim.x1d,
+              "t_metric": sim.t_metric, "error_metric": sim.error_metric, "u_metric": sim.u_metric}
+    if controller.estimates_state:
+        tr = true_terms_along(plant, controller, sim)
+        arrays.update(
+            xhat=sim.diagnostics["xhat"], theta_hat=sim.diagnostics["theta_hat"],
+            phi_hat=sim.diagnostics["phi_hat"], positive_part=sim.diagnostics["positive_part"],
+            x_true=tr["x_sf"], f_true=tr["f_true"], d_true=tr["d_true"], lumped_true=tr["lumped_true"],
+        )
+        if plant.order >= 3:
+            arrays.update(f2_true=tr["f_true"][:, 1], f3_true=tr["f_true"][:, 2])
+        meta["max_abs_estimation_error_steady"] = estimation_errors(plant, controller, sim, meta["steady_window"])
+    arrays["meta"] = np.asarray(json.dumps(meta, default=float))
+    return arrays
+
+
+def run(args) -> int:
+    if not str(args.out).endswith(".npz"):
+        raise CLIError(f"--out must end in .npz; got {args.out!r}")
+    t1 = check_horizon(args.t1)
+    plant, controller, ref = setup(args)
+    sim = simulate(plant, controller, ref, t1, options=options_from(args))
+    meta = dict(sim.meta)
+    meta.update(preset=args.preset, metrics=sim.metrics, result=sim.result,
+                result_text=RESULT_CODES[sim.result], stats=sim.stats)
+    arrays = _arrays(plant, controller, sim, meta)
+    atomic_write(args.out, lambda tmp: np.savez(open(tmp, "wb"), **arrays), ".npz")
+    print(f"{controller.display_name()} on preset {args.preset!r}: {RESULT_CODES[sim.result]}")
+    for k, v in sim.metrics.items():
+        unit = " V" if k == "max_abs_u" else ("" if k == "success" else " m")
+        print(f"  {k:26s} {fmt(v)}{unit}")
+    if "max_abs_estimation_error_steady" in meta:
+        print(f"  {'max |x_k - xhat_k| steady':26s} " + ", ".join(fmt(v) for v in meta["max_abs_estimation_error_steady"]))
+    print(f"  ({how(meta)}; {sim.stats['num_steps']} steps)")
+    print(f"wrote {args.out}")
+    return 0

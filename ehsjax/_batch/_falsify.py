@@ -1,0 +1,339 @@
+"""Gradient falsification: search the parameter box for a plant that breaks the spec.
+
+A scenario certificate samples the box at random; a counterexample may hide in a
+small corner of it. `falsify` climbs towards one: projected gradient descent on
+the smallest spec margin over the box (optax Adam in box-normalised coordinates
+`s in [0, 1]^P`, `theta = lo + s (hi - lo)`, clipped back into the box after every
+step), several starts at once (`vmap`), gradients through the differentiable
+closed loop (`configure` on the plant parameters, `rollout`, diffrax's recursive
+checkpointing).
+
+**The surrogate.** `max |e|` over the steady window and `max |u|` over the horizon
+are not smooth; the descent uses their p-norm means `(mean r^p)^(1/p)` with
+`r = |e|/e_max` (or `|u|/u_max`) and `p = SURROGATE_P = 16` on the metric grid (a
+lower bound of the maximum, equal to it for a flat peak), the RMS error as it is,
+and the hard minimum over the conditions (its gradient is the active condition's).
+Every iterate's **exact** margins come from the same rollout (`compute_metrics` on
+its saved error and input, as `sweep` computes them), and the worst iterate by
+exact margin is re-run with `simulate` and reported with those margins.
+
+**What it is not.** A falsifier finds counterexamples; it never proves that none
+exists. A run that does not find one says only that this search did not.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .._core._metrics import compute_metrics
+from .._core._reference import paper_reference
+from .._loop._continuous import rollout, simulate
+from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
+from ._params import configure, random_samples
+from ._scenario import (
+    SCENARIO_PARAMETERS,
+    ScenarioCertificate,
+    _check_count,
+    box_addresses,
+    scenario_box,
+    strict_json,
+)
+from ._spec import FAILED_MARGIN, Spec
+from ._sweep import sweep
+
+# The exponent of the p-norm surrogate of a maximum. With p = 16 the surrogate of a
+# peak that covers a fraction f of the grid is max * f^(1/16): 0.87 max at f = 10%,
+# 0.75 max at 1%; larger p sharpens it but makes the gradient follow single grid points.
+SURROGATE_P = 16.0
+
+
+def _pnorm_max(r, w, p):
+    """`(sum w r^p / sum w)^(1/p)` for `r >= 0`, scaled by its (stopped) maximum so no power overflows."""
+    top = jax.lax.stop_gradient(jnp.max(jnp.where(w > 0, r, 0.0)))
+    top = jnp.where(top > 0, top, 1.0)
+    q = r / top
+    return top * (jnp.sum(w * q**p) / jnp.maximum(jnp.sum(w), 1.0)) ** (1.0 / p)
+
+
+def surrogate_margins(spec: Spec, ts, em, code, steady, p: float = SURROGATE_P) -> dict:
+    """Smooth margins of one rollout (`em` = saved `(e, u)` on `ts`): p-norm surrogates
+    of `max|e|` (steady window) and `max|u|` (horizon), the exact RMS error;
+    `FAILED_MARGIN` for a run that did not finish (gradient 0 there)."""
+    e, u = em[:, 0], em[:, 1]
+    fin = jnp.isfinite(e) & jnp.isfinite(u)
+    ok = (code == 0) & jnp.all(fin)
+    e = jnp.where(fin, e, 0.0)
+    u = jnp.where(fin, u, 0.0)
+    w_st = ((ts >= steady[0] - 1e-12) & (ts <= steady[1] + 1e-12)).astype(jnp.float64)
+    w_all = jnp.ones_like(ts)
+    out = {"stable": jnp.where(ok, 1.0, FAILED_MARGIN)}
+    values = {
+        "max_abs_error_steady": _pnorm_max(jnp.abs(e) / spec.e_max, w_st, p) * spec.e_max,
+        "max_abs_u": _pnorm_max(jnp.abs(u) / spec.u_max, w_all, p) * spec.u_max,
+        "rms_error_steady": jnp.sqrt(jnp.sum(w_st * e * e) / jnp.maximum(jnp.sum(w_st), 1.0)),
+    }
+    for name, bound in spec.bounds.items():
+        out[name] = jnp.where(ok, jnp.maximum(1.0 - values[name] / bound, FAILED_MARGIN), FAILED_MARGIN)
+    return out
+
+
+@dataclasses.dataclass
+class FalsificationResult:
+    """Result of [`falsify`][ehsjax.falsify].
+
+    - `names`, `box`: the searched parameters and their box;
+    - `history`: per iteration (rows) and start (columns): `surrogate` and `exact`
+      smallest margins, `params` (iterations x starts x P), `failed` (run did not
+      finish), and `wall_s` (cumulative, the first row includes compilation);
+    - `worst`: the worst plant found (parameters, exact margins re-evaluated with
+      `simulate`, metrics, result code); `simulation`: that run (for figures);
+    - `random`: the same number of uniform random samples in the box, run by
+      `sweep`: their smallest margins, the worst, wall time;
+    - `comparison`: gradient against random (worst margins, evaluations, times);
+    - `meta`: how it was obtained.
+    """
+
+    names: list[str]
+    box: dict
+    spec: Spec
+    history: dict
+    worst: dict
+    simulation: object
+    random: dict | None
+    comparison: dict
+    meta: dict
+
+    def to_dict(self) -> dict:
+        """Strict JSON (non-finite values as null, counted in `notes`); no trajectories."""
+        hist = {k: np.asarray(v).tolist() for k, v in self.history.items()}
+        rnd = None
+        if self.random is not None:
+            rnd = {k: (np.asarray(v).tolist() if isinstance(v, np.ndarray) else v) for k, v in self.random.items()}
+        doc = {
+            "kind": "gradient falsification (finds counterexamples, never proves their absence)",
+            "names": self.names,
+            "box": {k: list(v) for k, v in self.box.items()},
+            "spec": self.spec.describe(),
+            "worst": self.worst,
+            "comparison": self.comparison,
+            "random": rnd,
+            "history": hist,
+            "how": self.meta,
+        }
+        clean, n_bad = strict_json(doc)
+        clean["notes"] = [f"{n_bad} non-finite value(s) written as null"] if n_bad else []
+        return clean
+
+
+def _initial_points(init, box, names, starts, seed):
+    lo = np.array([box[n][0] for n in names])
+    hi = np.array([box[n][1] for n in names])
+    if init is None:
+        draws = random_samples(box, starts, seed)
+        x0 = np.stack([draws[n] for n in names], axis=1)
+        how = f"{starts} uniform random points in the box (seed {seed})"
+    elif isinstance(init, ScenarioCertificate):
+        idx = init.worst_indices(starts)
+        x0 = np.stack([init.params[n][idx] for n in names], axis=1)
+        how = f"the {len(idx)} worst samples of a scenario certificate (indices {idx.tolist()})"
+    else:
+        x0 = np.atleast_2d(np.asarray(init, dtype=np.float64))
+        if x0.shape[1] != len(names):
+            raise ValueError(f"init needs shape (starts, {len(names)}) in the order {names}; got {x0.shape}")
+        how = f"{x0.shape[0]} given points"
+    if not np.all(np.isfinite(x0)):
+        raise ValueError("initial points must be finite")
+    if np.any(x0 < lo - 1e-12 * np.abs(lo)) or np.any(x0 > hi + 1e-12 * np.abs(hi)):
+        raise ValueError("initial points must lie in the box")
+    width = np.where(hi > lo, hi - lo, 1.0)
+    return x0, np.clip((x0 - lo) / width, 0.0, 1.0), lo, hi, how
+
+
+def falsify(
+    plant,
+    controller,
+    spec: Spec,
+    box: dict | None = None,
+    *,
+    init=None,
+    params=None,
+    spread: float = 0.2,
+    starts: int = 4,
+    steps: int = 10,
+    learning_rate: float = 0.1,
+    seed: int = 0,
+    random_seed: int | None = None,
+    random_baseline: bool = True,
+    reference=None,
+    t1: float = 2.0,
+    options: Options = DEFAULT_OPTIONS,
+    chunk_size: int = 64,
+    log=None,
+) -> FalsificationResult:
+    """Search the box for the plant with the smallest spec margin, by gradient.
+
+    **Arguments:**
+
+    - `plant`, `controller`, `spec`: as for `scenario_certificate`.
+    - `box`: `name -> (lo, hi)` of plant parameters; default: the certificate's box
+      when `init` is a `ScenarioCertificate`, else `+-spread` around `plant` on
+      `params` (default `SCENARIO_PARAMETERS`).
+    - `init`: starting points: a `ScenarioCertificate` (its `starts` worst samples),
+      an array `(starts, P)` in the box's order, or None (`starts` uniform points,
+      `seed`).
+    - `steps`, `learning_rate`: Adam iterations and rate in box-normalised
+      coordinates (0.1 = a tenth of the box's width).
+    - `random_baseline`: also run `starts x (steps + 1)` uniform random samples
+      (`random_seed`, default `seed + 1`) with `sweep`, the same number of rollouts
+      as the gradient search (each of its rollouts also has a backward pass).
+    - `reference`, `t1`, `options`: the closed loop (the divergence event stays on:
+      a diverging plant is a counterexample; its gradient is 0 and its start stops).
+    - `log`: called with one line per iteration, if given.
+
+    **Returns:** a [`FalsificationResult`][ehsjax.FalsificationResult].
+    """
+    if not isinstance(spec, Spec):
+        raise ValueError(f"spec must be an ehsjax.Spec; got {spec!r}")
+    starts = _check_count("starts", starts, low=1)
+    steps = _check_count("steps", steps, low=0)
+    seed = _check_count("seed", seed)
+    random_seed = seed + 1 if random_seed is None else _check_count("random_seed", random_seed)
+    if isinstance(learning_rate, bool) or not (isinstance(learning_rate, int | float) and 0 < learning_rate <= 1):
+        raise ValueError(f"learning_rate must be in (0, 1] (box widths per step); got {learning_rate!r}")
+    if box is None:
+        if isinstance(init, ScenarioCertificate):
+            box = dict(init.box)
+        else:
+            box = scenario_box(plant, SCENARIO_PARAMETERS if params is None else params, spread)
+    else:
+        box = scenario_box(plant, list(box), 0.0, box)
+    names = list(box)
+    addrs = box_addresses(plant, controller, box)
+    reference = paper_reference() if reference is None else reference
+    t1 = check_horizon(t1)
+    options.check(t1)
+    x0, s0, lo, hi, init_how = _initial_points(init, box, names, starts, seed)
+    starts = x0.shape[0]
+    controller.init(plant, reference)
+    ts = jnp.asarray(metric_grid(t1, options.metric_dt))
+    steady, transient_end = options.windows(t1)
+    lo_j, hi_j = jnp.asarray(lo), jnp.asarray(hi)
+
+    def evaluate(s):
+        theta = lo_j + s * (hi_j - lo_j)
+        p, c = configure(plant, controller, addrs, theta)
+        _, em, code, _ = rollout(p, c, reference, t1, None, ts, options)
+        sm = surrogate_margins(spec, ts, em, code, steady)
+        j = jnp.min(jnp.stack([sm[k] for k in spec.names]))
+        exact = spec.margins(compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady,
+                                             transient_end=transient_end), code)
+        return j, (jnp.min(jnp.stack([exact[k] for k in spec.names])), code)
+
+    opt = optax.adam(learning_rate)
+
+    @eqx.filter_jit
+    def step(s, state, active):
+        (j, (exact, code)), g = jax.vmap(jax.value_and_grad(evaluate, has_aux=True))(s)
+        good = jnp.isfinite(j) & jnp.all(jnp.isfinite(g), axis=1) & active & (code == 0)
+        g = jnp.where(good[:, None], g, 0.0)
+        updates, state = jax.vmap(opt.update)(g, state, s)
+        updates = jnp.where(good[:, None], updates, 0.0)
+        s_new = jnp.clip(optax.apply_updates(s, updates), 0.0, 1.0)  # the projection onto the box
+        return s_new, state, j, exact, code
+
+    s = jnp.asarray(s0)
+    state = jax.vmap(opt.init)(s)
+    active = jnp.ones(starts, dtype=bool)
+    hist = {"surrogate": [], "exact": [], "failed": [], "params": [], "wall_s": []}
+    t_start = time.perf_counter()
+    # steps + 1 evaluations: the last one evaluates the final iterate (its update is discarded).
+    for it in range(steps + 1):
+        s_prev = np.asarray(s)
+        s, state, j, exact, code = step(s, state, active)
+        j, exact, code = np.asarray(j), np.asarray(exact), np.asarray(code)
+        active = active & jnp.asarray(code == 0)
+        hist["surrogate"].append(j)
+        hist["exact"].append(exact)
+        hist["failed"].append(code != 0)
+        hist["params"].append(lo + s_prev * (hi - lo))
+        hist["wall_s"].append(time.perf_counter() - t_start)
+        if log is not None:
+            log(f"falsify iter {it:3d}  smallest exact margin {exact.min():.4g}  surrogate {j.min():.4g}  "
+                f"failed {int((code != 0).sum())}/{starts}  ({hist['wall_s'][-1]:.0f} s)")
+    history = {k: np.stack(v) for k, v in hist.items()}
+    grad_wall = float(history["wall_s"][-1])
+    it_w, st_w = np.unravel_index(int(np.argmin(history["exact"])), history["exact"].shape)
+    theta_w = history["params"][it_w, st_w]
+    p_w, c_w = configure(plant, controller, addrs, [float(v) for v in theta_w])
+    sim = simulate(p_w, c_w, reference, t1, options=options)
+    m_w = {k: float(v) for k, v in spec.margins(sim.metrics, sim.result).items()}
+    worst = {
+        "params": {n: float(v) for n, v in zip(names, theta_w, strict=True)},
+        "margins": m_w,
+        "smallest_margin": min(m_w.values()),
+        "violated": min(m_w.values()) < 0.0,
+        "result": int(sim.result),
+        "metrics": dict(sim.metrics),
+        "found_at": {"iteration": int(it_w), "start": int(st_w)},
+        "re_evaluated_with": "simulate",
+    }
+    best_so_far = np.minimum.accumulate(history["exact"].min(axis=1))
+    comparison = {
+        "start_worst_margin": float(history["exact"][0].min()),
+        "gradient_worst_margin": worst["smallest_margin"],
+        "gradient_rollouts": int(starts * (steps + 1)),
+        "gradient_rollouts_note": "each with a backward pass (value_and_grad)",
+        "gradient_wall_s_including_compile": grad_wall,
+        "gradient_first_iteration_s_including_compile": float(history["wall_s"][0]),
+    }
+    rnd = None
+    if random_baseline:
+        n_rand = starts * (steps + 1)
+        draws = random_samples(box, n_rand, random_seed)
+        res = sweep(plant, controller, draws, reference, t1, options=options, chunk_size=chunk_size,
+                    with_margins=False)
+        mr = spec.margins(res.metrics, res.result)
+        small = np.asarray(jnp.min(jnp.stack([mr[k] for k in spec.names]), axis=0))
+        i_r = int(np.argmin(small))
+        rnd = {
+            "n": n_rand,
+            "seed": random_seed,
+            "smallest": small,
+            "best_so_far": np.minimum.accumulate(small),
+            "worst_margin": float(small[i_r]),
+            "worst_params": {n: float(draws[n][i_r]) for n in names},
+            "worst_result": int(res.result[i_r]),
+            "wall_s_including_compile": float(res.meta["wall_time_s"]),
+            "first_chunk_s_including_compile": float(res.meta["first_chunk_s_including_compile"]),
+        }
+        g_w, r_w = worst["smallest_margin"], rnd["worst_margin"]
+        beat = np.nonzero(best_so_far <= r_w)[0]
+        reach = np.nonzero(rnd["best_so_far"] <= g_w)[0]
+        comparison.update(
+            random_rollouts=n_rand,
+            random_worst_margin=r_w,
+            random_wall_s_including_compile=rnd["wall_s_including_compile"],
+            gradient_found_worse=bool(g_w < r_w),
+            gradient_iteration_reaching_random_worst=int(beat[0]) if beat.size else None,
+            gradient_s_to_reach_random_worst=float(history["wall_s"][beat[0]]) if beat.size else None,
+            random_samples_to_reach_gradient_worst=int(reach[0]) + 1 if reach.size else None,
+        )
+    meta = {
+        **options.describe(t1),
+        "controller": controller.display_name(),
+        "plant_parameters": plant.parameters(),
+        "init": init_how,
+        "optimiser": f"adam(lr={learning_rate}) in box-normalised coordinates, projected (clipped) onto the box",
+        "surrogate": f"p-norm mean (p = {SURROGATE_P:g}) of |e|/e_max (steady) and |u|/u_max; hard min over conditions",
+        "steps": steps,
+        "starts": starts,
+        "seed": seed,
+    }
+    return FalsificationResult(names, box, spec, history, worst, sim, rnd, comparison, meta)

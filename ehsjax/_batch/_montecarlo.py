@@ -1,0 +1,99 @@
+"""Monte Carlo robustness: plant parameters drawn uniformly around a preset, one batched sweep.
+
+Each of `MC_PARAMETERS` (mass, bulk modulus, leakage, friction, load, dead
+volumes) is drawn independently and uniformly in `[v (1 - spread), v (1 + spread)]`
+around the plant's value `v` (numpy `default_rng(seed)`, through
+`ehsjax.random_samples`), and every sample is run by `ehsjax.sweep` (one
+compiled, vmapped call per chunk). The controller is the same for all samples:
+it keeps the gains and the nominal model it was built with (the output-feedback
+controllers read their known `g_k` from that model, so a sampled plant is a
+mismatched plant; the full-state BSC uses the sampled plant's exact model, as its
+information pattern says).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon
+from ._params import random_samples
+from ._sweep import SweepResult, sweep
+
+MC_PARAMETERS = ("m", "beta", "Ct", "b1", "b2", "Fext", "V10", "V20")
+QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
+TABLE_METRICS = ("max_abs_error_steady", "rms_error_steady")
+
+
+@dataclasses.dataclass
+class MonteCarloResult:
+    sweep: SweepResult
+    table: dict
+    spread: float
+    seed: int
+
+    @property
+    def n(self) -> int:
+        return self.sweep.n
+
+    def save(self, path: str):
+        self.sweep.meta["montecarlo"] = {"spread": self.spread, "seed": self.seed, "table": self.table}
+        self.sweep.save(path)
+
+
+def check_montecarlo(samples, spread) -> tuple[int, float]:
+    if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples <= 0:
+        raise ValueError(f"samples must be a positive integer; got samples={samples!r}")
+    if isinstance(spread, bool) or not isinstance(spread, int | float | np.floating):
+        raise ValueError(f"spread must be a number in (0, 1); got spread={spread!r}")
+    spread = float(spread)
+    if not (math.isfinite(spread) and 0.0 < spread < 1.0):
+        raise ValueError(f"spread must be in (0, 1) (a relative half-width: 0.2 = +-20%); got spread={spread!r}")
+    return int(samples), spread
+
+
+def parameter_box(plant, spread: float, names=MC_PARAMETERS) -> dict[str, tuple[float, float]]:
+    """`name -> (lo, hi)`, `+-spread` relative around the plant's values."""
+    base = plant.parameters()
+    missing = [n for n in names if n not in base]
+    if missing:
+        raise ValueError(f"plant {type(plant).__name__} has no parameter(s) {missing}; known: {sorted(base)}")
+    box = {}
+    for n in names:
+        a, b = base[n] * (1.0 - spread), base[n] * (1.0 + spread)
+        box[n] = (min(a, b), max(a, b))
+    return box
+
+
+def summarise(res: SweepResult) -> dict:
+    """Fraction stable (result code 0) and quantiles of the steady errors over the stable runs."""
+    ok = res.result == 0
+    table = {"samples": res.n, "stable": int(ok.sum()), "fraction_stable": float(ok.mean()),
+             "quantiles": [float(q) for q in QUANTILES], "codes": {}}
+    for code in sorted(set(res.result.tolist())):
+        table["codes"][str(int(code))] = int(np.sum(res.result == code))
+    for m in TABLE_METRICS:
+        v = res.metrics[m][ok]
+        table[m] = [float(np.quantile(v, q)) for q in QUANTILES] if v.size else [None] * len(QUANTILES)
+    return table
+
+
+def montecarlo(plant, controller, samples: int, spread: float = 0.2, seed: int = 0, t1: float = 3.0, *,
+               reference=None, names=MC_PARAMETERS, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64,
+               progress=None) -> MonteCarloResult:
+    """Draw `samples` plants with `names` uniform in `+-spread` around `plant`'s
+    values, run them all with `controller` (one batched `ehsjax.sweep`), and
+    summarise: fraction stable and quantiles `QUANTILES` of the steady maximum and
+    RMS errors over the stable samples (steady window `[2, t1]`, or `[t1/2, t1]`)."""
+    samples, spread = check_montecarlo(samples, spread)
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer; got seed={seed!r}")
+    t1 = check_horizon(t1)
+    box = parameter_box(plant, spread, tuple(names))
+    params = random_samples(box, samples, int(seed))
+    res = sweep(plant, controller, params, reference, t1, options=options, chunk_size=chunk_size, progress=progress,
+                with_margins=False)
+    res.meta["montecarlo_box"] = {k: list(v) for k, v in box.items()}
+    return MonteCarloResult(res, summarise(res), spread, int(seed))

@@ -1,0 +1,133 @@
+"""Addressing parameters by public name: controller gains and plant parameters.
+
+Sweeps, tuning, Monte Carlo and scenario certificates all set values through
+`resolve` (names -> locations, checked before compiling) and `configure`
+(traceable: works on tracers under `vmap` and `grad`).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import equinox as eqx
+import jax.numpy as jnp
+import numpy as np
+
+MAX_CONFIGS = 10_000_000
+
+
+class Address(NamedTuple):
+    """Where a named parameter lives: `owner` is "plant" or "controller"."""
+
+    name: str
+    owner: str
+    field: str
+    index: int | None
+
+
+def resolve(plant, controller, names, *, what: str = "sweep parameter") -> tuple[Address, ...]:
+    """Map public names to `Address`es; unknown names raise, naming the set they were looked up in."""
+    out = []
+    gain_names = set(controller.gain_names()) - {"iota"}
+    plant_names = set(plant.parameter_names())
+    for name in names:
+        if name in gain_names:
+            pub = name.rstrip("0123456789")
+            field = {v: k for k, v in controller.gain_alias.items()}.get(pub, pub)
+            if field in controller.scalar_gains:
+                out.append(Address(name, "controller", field, None))
+            else:
+                idx = int(name[len(pub):]) - 1 - controller._gain_index_offset(field)
+                out.append(Address(name, "controller", field, idx))
+        elif name in plant_names:
+            plant.parameter_where(name)  # raises for names that are not settable fields
+            out.append(Address(name, "plant", name, None))
+        else:
+            raise ValueError(
+                f"unknown {what} {name!r}; controller {controller.display_name()!r} gains: "
+                f"{sorted(gain_names)}; plant parameters: {sorted(plant_names)}"
+            )
+    return tuple(out)
+
+
+def configure(plant, controller, spec, values):
+    """Set the values at the addresses `spec` (traceable: works on tracers under vmap)."""
+    for (name, owner, field, idx), v in zip(spec, values, strict=True):
+        if owner == "plant":
+            plant = eqx.tree_at(plant.parameter_where(name), plant, jnp.asarray(v, jnp.float64))
+        elif idx is None:
+            controller = eqx.tree_at(lambda c, f=field: getattr(c, f), controller, jnp.asarray(v, jnp.float64))
+        else:
+            arr = getattr(controller, field).at[idx].set(v)
+            controller = eqx.tree_at(lambda c, f=field: getattr(c, f), controller, arr)
+    return plant, controller
+
+
+def validate_values(plant, controller, spec, columns):
+    """Static checks of every swept value before compiling (by re-running the
+    constructors' checks at each parameter's extremes; non-finite values anywhere)."""
+    for (name, owner, field, idx), col in zip(spec, columns, strict=True):
+        col = np.asarray(col, dtype=np.float64)
+        if col.ndim != 1 or col.size == 0:
+            raise ValueError(f"sweep parameter {name!r} needs a non-empty 1-D array of values")
+        if not np.all(np.isfinite(col)):
+            raise ValueError(f"sweep parameter {name!r} has non-finite values: {col[~np.isfinite(col)][:5].tolist()}")
+        for v in (float(col.min()), float(col.max())):
+            if owner == "plant":
+                plant.replace(**{name: v})
+            else:
+                controller.with_gains({name: v})
+
+
+def parse_range(text: str) -> tuple[str, float, float, int]:
+    """`name=lo:hi:count` -> `(name, lo, hi, count)`."""
+    try:
+        name, rng = text.split("=", 1)
+        lo, hi, cnt = rng.split(":")
+        lo, hi = float(lo), float(hi)
+        cnt = int(cnt)
+    except ValueError:
+        raise ValueError(f"--param must look like name=lo:hi:count (e.g. kappa1=100:1000:8); got {text!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)):
+        raise ValueError(f"range of {name!r} must be finite; got {lo}:{hi}")
+    if cnt <= 0:
+        raise ValueError(f"count of {name!r} must be positive; got {cnt}")
+    if hi < lo or (hi == lo and cnt > 1):
+        raise ValueError(f"range of {name!r} is empty or inverted: {lo}:{hi}")
+    return name.strip(), lo, hi, cnt
+
+
+def grid(ranges: dict[str, tuple[float, float, int]], log: bool = False) -> dict[str, np.ndarray]:
+    """Cartesian grid; `ranges[name] = (lo, hi, count)`, log-spaced with `log=True`."""
+    axes = []
+    for name, (lo, hi, cnt) in ranges.items():
+        if log and lo <= 0:
+            raise ValueError(f"--log needs positive ranges; {name!r} starts at {lo}")
+        axes.append(np.geomspace(lo, hi, cnt) if log else np.linspace(lo, hi, cnt))
+    total = int(np.prod([len(a) for a in axes]))
+    if total > MAX_CONFIGS:
+        raise ValueError(f"grid of {total} configurations exceeds the limit of {MAX_CONFIGS}")
+    mesh = np.meshgrid(*axes, indexing="ij")
+    return {name: m.ravel() for name, m in zip(ranges, mesh, strict=True)}
+
+
+def random_samples(ranges: dict[str, tuple[float, float]], n: int, seed: int = 0, log: bool = False):
+    """`n` uniform (or log-uniform) samples in the box, reproducible from `seed`."""
+    if not isinstance(n, int) or n <= 0:
+        raise ValueError(f"number of random samples must be a positive integer; got {n!r}")
+    if n > MAX_CONFIGS:
+        raise ValueError(f"{n} samples exceed the limit of {MAX_CONFIGS}")
+    rng = np.random.default_rng(seed)
+    out = {}
+    for name, (lo, hi) in ranges.items():
+        u = rng.uniform(size=n)
+        if log:
+            if lo <= 0:
+                raise ValueError(f"--log needs positive ranges; {name!r} starts at {lo}")
+            out[name] = np.exp(np.log(lo) + u * (np.log(hi) - np.log(lo)))
+        else:
+            out[name] = lo + u * (hi - lo)
+    return out
+
+

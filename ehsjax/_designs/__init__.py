@@ -1,0 +1,16 @@
+from ._controllers import CONTROLLER_NOTES as CONTROLLER_NOTES
+from ._controllers import CONTROLLER_PLANT as CONTROLLER_PLANT
+from ._controllers import CONTROLLERS as CONTROLLERS
+from ._controllers import LABELS as LABELS
+from ._controllers import PLANT_MODELS as PLANT_MODELS
+from ._controllers import make_controller as make_controller
+from ._controllers import make_plant as make_plant
+from ._paper import PAPER_REPORTED as PAPER_REPORTED
+from ._paper import PAPER_TEXT as PAPER_TEXT
+from ._paper import REVISED_WIDTH3 as REVISED_WIDTH3
+from ._paper import force_limit as force_limit
+from ._paper import paper_bases as paper_bases
+from ._paper import paper_proposed as paper_proposed
+from ._valve import observer_coefficients as observer_coefficients
+from ._valve import valve_bases as valve_bases
+from ._valve import valve_proposed as valve_proposed

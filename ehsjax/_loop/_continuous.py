@@ -1,0 +1,205 @@
+"""The one closed-loop simulation: plant + controller (+ its states) as one diffrax ODE."""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._core._metrics import compute_metrics
+from .._core._reference import paper_reference
+from .._core._results import RESULT_CODES, result_code, tree_finite
+from ._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
+
+
+@dataclasses.dataclass
+class Simulation:
+    """Result of [`simulate`][]; every number says how it was obtained (`meta`)."""
+
+    t: np.ndarray  # save grid [s]
+    x: np.ndarray  # physical plant state on the save grid (n_t x p)
+    controller_state: Any  # pytree of arrays (n_t x ...)
+    x1d: np.ndarray
+    diagnostics: dict  # controller signals on the save grid (u, and more per controller)
+    t_metric: np.ndarray
+    error_metric: np.ndarray  # x1 - x1d on the metric grid
+    u_metric: np.ndarray
+    metrics: dict
+    result: int
+    stats: dict
+    meta: dict
+    extra: dict = dataclasses.field(default_factory=dict)  # derived quantities (true model terms)
+
+    @property
+    def u(self) -> np.ndarray:
+        return self.diagnostics["u"]
+
+
+def vector_field(t, y, args):
+    """The closed loop's right-hand side: `y = (plant state, controller state)`,
+    `args = (plant, controller, reference)`; what `simulate` integrates."""
+    plant, controller, reference = args
+    xp, cs = y
+    u, dcs = controller(t, xp, cs, plant, reference)
+    return plant.dynamics(t, xp, u), dcs
+
+
+def _error_and_u(t, y, args):
+    plant, controller, reference = args
+    xp, cs = y
+    u, _ = controller(t, xp, cs, plant, reference)
+    e = plant.to_strict_feedback(xp)[0] - reference(t)[0]
+    return jnp.stack([e, u])
+
+
+def _divergence_event(bounds):
+    def cond_fn(t, y, args, **kwargs):
+        plant_, ctrl_, ref_ = args
+        xp, cs = y
+        e = plant_.to_strict_feedback(xp)[0] - ref_(t)[0]
+        u, _ = ctrl_(t, xp, cs, plant_, ref_)
+        return (plant_.diverged(xp) | ~tree_finite(cs) | ~(jnp.abs(e) <= bounds.error_bound)
+                | ~(jnp.abs(u) <= bounds.u_bound))
+
+    return diffrax.Event(cond_fn)
+
+
+def rollout(plant, controller, reference, t1, ts_save, ts_metric, options: Options = DEFAULT_OPTIONS, adjoint=None):
+    """The traceable core: integrate and return raw arrays (vmap/grad friendly).
+
+    Returns `(ys_save, em, code, stats)` with `ys_save` the state pytree on
+    `ts_save` (or None), `em` the `(e, u)` pairs on `ts_metric`, `code` the result
+    code (`ehsjax.RESULT_CODES`).
+    """
+    solver, bounds = options.solver, options.bounds
+    y0 = (plant.initial_state(), controller.init(plant, reference))
+    args = (plant, controller, reference)
+    subs = [diffrax.SubSaveAt(ts=ts_metric, fn=_error_and_u)]
+    if ts_save is not None:
+        subs.append(diffrax.SubSaveAt(ts=ts_save))
+    dsolver, ctrl = solver.build()
+    sol = diffrax.diffeqsolve(
+        diffrax.ODETerm(vector_field),
+        dsolver,
+        t0=0.0,
+        t1=t1,
+        dt0=solver.dt,
+        y0=y0,
+        args=args,
+        saveat=diffrax.SaveAt(subs=subs),
+        stepsize_controller=ctrl,
+        event=_divergence_event(bounds) if bounds.enabled else None,
+        max_steps=solver.steps_budget(float(t1)),
+        throw=False,
+        adjoint=adjoint if adjoint is not None else diffrax.RecursiveCheckpointAdjoint(),
+    )
+    em = sol.ys[0]
+    ys_save = sol.ys[1] if ts_save is not None else None
+    stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
+    return ys_save, em, result_code(sol.result), stats
+
+
+def _mask_failed_rows(tree, ok_rows, fill):
+    return jax.tree_util.tree_map(
+        lambda a, f: jnp.where(ok_rows.reshape((-1,) + (1,) * (a.ndim - 1)), a, f), tree, fill)
+
+
+@eqx.filter_jit
+def _simulate_jit(plant, controller, reference, t1, ts_save, ts_metric, options):
+    ys, em, code, stats = rollout(plant, controller, reference, t1, ts_save, ts_metric, options)
+    steady, transient_end = options.windows(t1)
+    metrics = compute_metrics(ts_metric, em[:, 0], em[:, 1], code, steady=steady, transient_end=transient_end)
+    xp, cs = ys
+    # Diagnostics on the save grid; rows after a failure are NaN (never evaluated on garbage).
+    ok_rows = jnp.all(jnp.isfinite(xp), axis=1)
+    xp_safe = jnp.where(ok_rows[:, None], xp, plant.initial_state()[None, :])
+    cs0 = jax.tree_util.tree_map(lambda a: a[None], controller.init(plant, reference))
+    cs_safe = _mask_failed_rows(cs, ok_rows, cs0)
+    diags = jax.vmap(lambda t, x_, c_: controller.diagnostics(t, x_, c_, plant, reference))(ts_save, xp_safe, cs_safe)
+    diags = jax.tree_util.tree_map(lambda a: jnp.where(ok_rows.reshape((-1,) + (1,) * (a.ndim - 1)), a, jnp.nan), diags)
+    x1d = jax.vmap(lambda t: reference(t)[0])(ts_save)
+    return xp, cs, diags, x1d, em, code, stats, metrics
+
+
+def simulate(
+    plant,
+    controller,
+    reference=None,
+    t1: float = 4.0,
+    *,
+    options: Options = DEFAULT_OPTIONS,
+    save_dt: float = 1e-3,
+) -> Simulation:
+    """Simulate the closed loop `plant` + `controller` tracking `reference` on `[0, t1]`.
+
+    One diffrax ODE holds the plant's physical state and the controller's internal
+    states; it is jit-compiled once per structure and horizon (new gain values or
+    plant parameters do not recompile). Float64 throughout.
+
+    **Arguments:**
+
+    - `plant`, `controller`: e.g. `ehsjax.ehs_preset("paper")`,
+      `ehsjax.make_controller("proposed-revised")`.
+    - `reference`: a `SineSumReference` (default: the paper's `0.25 + 0.2 sin(pi t)`).
+    - `t1`: horizon [s].
+    - `options`: an [`Options`][ehsjax.Options]: solver, divergence bounds, metric
+      grid and windows (default: the measured default solver, metrics every 1e-4 s,
+      steady window `[2, t1]`, transient `[0, 1]`).
+    - `save_dt`: spacing of the saved trajectory [s].
+
+    **Returns:** a [`Simulation`][ehsjax.Simulation] with trajectory, diagnostics,
+    metrics (`max_abs_error_steady`, `rms_error_steady`, `peak_abs_error_transient`,
+    `max_abs_u`, `success`), the result code, solver statistics and `meta` (solver,
+    grids, windows, wall time).
+    """
+    reference = paper_reference() if reference is None else reference
+    t1 = check_horizon(t1)
+    if not isinstance(options, Options):
+        raise ValueError(f"options must be an ehsjax.Options; got {options!r}")
+    options.check(t1)
+    if not (isinstance(save_dt, int | float) and math.isfinite(save_dt) and 0 < save_dt <= t1):
+        raise ValueError(f"save_dt must be in (0, t1={t1}]; got {save_dt!r}")
+    controller.init(plant, reference)  # order and structure checks, before compiling
+    ts_save = jnp.asarray(metric_grid(t1, save_dt))
+    ts_metric = jnp.asarray(metric_grid(t1, options.metric_dt))
+    start = time.perf_counter()
+    out = jax.block_until_ready(_simulate_jit(plant, controller, reference, t1, ts_save, ts_metric, options))
+    wall = time.perf_counter() - start
+    xp, cs, diags, x1d, em, code, stats, metrics = jax.tree_util.tree_map(np.asarray, out)
+    metrics = {k: (bool(v) if k == "success" else float(v)) for k, v in metrics.items()}
+    meta = {
+        **options.describe(t1),
+        "save_dt": save_dt,
+        "wall_time_s_including_any_compile": wall,
+        "controller": controller.display_name(),
+        "gains": controller.gains(),
+        "plant": type(plant).__name__,
+        "plant_parameters": plant.parameters(),
+        "x0": [float(v) for v in np.asarray(plant.initial_state())],
+        "reference": reference.to_dict(),
+        "result_text": RESULT_CODES[int(code)],
+    }
+    return Simulation(
+        t=np.asarray(ts_save),
+        x=xp,
+        controller_state=cs,
+        x1d=x1d,
+        diagnostics=diags,
+        t_metric=np.asarray(ts_metric),
+        error_metric=em[:, 0],
+        u_metric=em[:, 1],
+        metrics=metrics,
+        result=int(code),
+        stats={k: int(v) for k, v in stats.items()},
+        meta=meta,
+    )
+
+
+_vector_field = vector_field  # the name tests use

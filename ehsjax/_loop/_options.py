@@ -1,0 +1,183 @@
+"""How a closed loop is run: solver, divergence bounds, metric grid and windows.
+
+One `Options` object describes it for every loop (`simulate`, `sweep`, `tune`,
+`montecarlo`, the sampled-data loop); every result records it (`describe`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import diffrax
+import equinox as eqx
+import numpy as np
+
+from .._core._metrics import steady_window
+
+_SOLVERS = {
+    "tsit5": diffrax.Tsit5,
+    "dopri5": diffrax.Dopri5,
+    "dopri8": diffrax.Dopri8,
+    "bosh3": diffrax.Bosh3,
+    "heun": diffrax.Heun,
+    "ralston": diffrax.Ralston,
+    "euler": diffrax.Euler,
+    "kvaerno5": diffrax.Kvaerno5,
+}
+
+
+class Solver(eqx.Module):
+    """How the closed loop is integrated; recorded with every result.
+
+    - `method`: one of `tsit5`, `dopri5`, `dopri8`, `bosh3`, `heun`, `ralston`,
+      `euler` (explicit) or `kvaerno5` (implicit).
+    - Fixed step: give `dt` and leave `rtol`/`atol` as None.
+    - Adaptive: give `rtol` and `atol` (PID step-size control); `dt` is then the
+      first trial step and `dtmax` caps the step.
+    - `max_steps`: the step budget; exhausting it is reported per run (code 2).
+    """
+
+    method: str = eqx.field(static=True, default="tsit5")
+    dt: float = eqx.field(static=True, default=1e-5)
+    rtol: float | None = eqx.field(static=True, default=None)
+    atol: float | None = eqx.field(static=True, default=None)
+    dtmax: float | None = eqx.field(static=True, default=None)
+    max_steps: int | None = eqx.field(static=True, default=None)
+
+    def __check_init__(self):
+        if self.method not in _SOLVERS:
+            raise ValueError(f"unknown solver method {self.method!r}; known: {sorted(_SOLVERS)}")
+        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"solver dt must be a finite number > 0; got {self.dt!r}")
+        if (self.rtol is None) != (self.atol is None):
+            raise ValueError(f"give both rtol and atol (adaptive) or neither (fixed step); got rtol={self.rtol}, atol={self.atol}")
+        for name in ("rtol", "atol", "dtmax"):
+            v = getattr(self, name)
+            if v is not None and not (math.isfinite(v) and v > 0):
+                raise ValueError(f"solver {name} must be > 0; got {v!r}")
+        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps <= 0):
+            raise ValueError(f"solver max_steps must be a positive integer; got {self.max_steps!r}")
+
+    @property
+    def adaptive(self) -> bool:
+        return self.rtol is not None
+
+    def steps_budget(self, t1: float) -> int:
+        if self.max_steps is not None:
+            return self.max_steps
+        if self.adaptive:
+            # The EHS loops take about 5e3 (PID) to 1.2e5 (BSC) steps per simulated
+            # second at the default tolerances; twice the worst, plus a floor.
+            return int(250_000 * t1) + 50_000
+        return int(math.ceil(t1 / self.dt)) + 16
+
+    def describe(self) -> dict:
+        d = {"method": self.method}
+        if self.adaptive:
+            d.update(rtol=self.rtol, atol=self.atol, dt0=self.dt, dtmax=self.dtmax, controller="PID step size")
+        else:
+            d.update(dt=self.dt, controller="constant step")
+        return d
+
+    def text(self) -> str:
+        if self.adaptive:
+            return f"{self.method} adaptive rtol={self.rtol:g} atol={self.atol:g}"
+        return f"{self.method} fixed dt={self.dt:g} s"
+
+    def build(self):
+        solver = _SOLVERS[self.method]()
+        if self.adaptive:
+            ctrl = diffrax.PIDController(rtol=self.rtol, atol=self.atol, dtmax=self.dtmax)
+        else:
+            ctrl = diffrax.ConstantStepSize()
+        return solver, ctrl
+
+
+# The default, chosen by measurement (benchmarks/solver_choice.py, tests/test_closed_loop.py):
+# adaptive Tsit5 at rtol 1e-9 / atol 1e-11 keeps the position error signal within
+# 1e-8 m of a much tighter solve for the PID (1.2e-9 m) and BSC loops on the EHS,
+# at 5e3 (PID) to 1.2e5 (BSC) steps per simulated second.
+# Fixed steps were rejected: at 1e-5 s the BSC transient (|u| up to 6e4 V against
+# near-saturated chamber pressures) is numerically unstable.
+DEFAULT_SOLVER = Solver("tsit5", dt=1e-7, rtol=1e-9, atol=1e-11)
+# A very tight reference for checks (Dopri8 at rtol 1e-12 exhausts even 1e6 steps on
+# the BSC's stiff first 20 ms; Tsit5 at 1e-11 converges, see benchmarks/solver_choice.py).
+REFERENCE_SOLVER = Solver("tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000)
+
+
+class Bounds(eqx.Module):
+    """Divergence bounds: a run stops early (code 1) when the plant state leaves its
+    valid region (`plant.diverged`), any state becomes non-finite,
+    `|x1 - x1d| > error_bound` (default 1.0, in the output's units: m for the EHS),
+    or `|u| > u_bound` (default 1e6, V for the EHS; the paper's BSC peaks near 6e4 V).
+    Checked after every accepted step."""
+
+    error_bound: float = eqx.field(static=True, default=1.0)
+    u_bound: float = eqx.field(static=True, default=1e6)
+    enabled: bool = eqx.field(static=True, default=True)
+
+
+class Options(eqx.Module):
+    """Everything about *how* a closed loop is run, apart from its horizon.
+
+    - `solver`: a [`Solver`][ehsjax.Solver] (default `DEFAULT_SOLVER`);
+    - `bounds`: divergence [`Bounds`][ehsjax.Bounds];
+    - `metric_dt`: spacing of the grid the metrics are computed on [s];
+    - `steady_start`: start of the steady window [s] (for horizons `t1 <= steady_start`
+      the window is `[t1/2, t1]`, stated in every result);
+    - `transient_end`: end of the transient window `[0, transient_end]` [s].
+    """
+
+    solver: Solver = DEFAULT_SOLVER
+    bounds: Bounds = Bounds()
+    metric_dt: float = eqx.field(static=True, default=1e-4)
+    steady_start: float = eqx.field(static=True, default=2.0)
+    transient_end: float = eqx.field(static=True, default=1.0)
+
+    def __check_init__(self):
+        if not isinstance(self.solver, Solver):
+            raise ValueError(f"options.solver must be an ehsjax.Solver; got {self.solver!r}")
+        if not isinstance(self.bounds, Bounds):
+            raise ValueError(f"options.bounds must be an ehsjax.Bounds; got {self.bounds!r}")
+        for name in ("metric_dt", "steady_start", "transient_end"):
+            v = getattr(self, name)
+            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
+                raise ValueError(f"options.{name} must be a finite number > 0 s; got {v!r}")
+
+    def check(self, t1: float) -> None:
+        """Checks that depend on the horizon, before anything is compiled."""
+        if self.metric_dt > t1:
+            raise ValueError(f"metric_dt must be in (0, t1={t1}]; got {self.metric_dt!r}")
+
+    def windows(self, t1: float) -> tuple[tuple[float, float], float]:
+        """`(steady window, transient end)` for horizon `t1`."""
+        return steady_window(t1, self.steady_start), self.transient_end
+
+    def describe(self, t1: float) -> dict:
+        """A JSON-ready record of how a run of horizon `t1` is obtained."""
+        steady, transient_end = self.windows(t1)
+        return {
+            "solver": self.solver.describe(),
+            "t1": t1,
+            "metric_dt": self.metric_dt,
+            "steady_window": list(steady),
+            "transient_window": [0.0, transient_end],
+            "error_bound": self.bounds.error_bound if self.bounds.enabled else None,
+        }
+
+
+DEFAULT_OPTIONS = Options()
+
+
+def check_horizon(t1) -> float:
+    if isinstance(t1, bool) or not isinstance(t1, int | float | np.floating | np.integer):
+        raise ValueError(f"t1 must be a number of seconds; got {t1!r}")
+    t1 = float(t1)
+    if not math.isfinite(t1) or t1 <= 0:
+        raise ValueError(f"t1 must be a finite horizon > 0 s; got {t1!r}")
+    return t1
+
+
+def metric_grid(t1: float, metric_dt: float) -> np.ndarray:
+    n = int(round(t1 / metric_dt))
+    return np.linspace(0.0, t1, n + 1)

@@ -1,0 +1,363 @@
+"""Sampled-data (digital) closed loop: sampler + zero-order hold on `u`, measurement noise.
+
+[`simulate`][ehsjax.simulate] treats the controller as continuous-time: `u(t)` is
+recomputed at every solver stage from the exact plant state. A digital controller
+instead reads the output at the sample times `t_k = k Ts`, computes `u_k`, and a
+zero-order hold (ZOH) applies `u_k` on `[t_k, t_{k+1})`. This module simulates that.
+
+**What happens at sample `k`** (`t_k = k Ts`, `k = 0..N-1`, `N = ceil(t1/Ts)`):
+
+1. The controller reads the *measured* plant state `x_meas,k`: the exact physical
+   state `x(t_k)` with bounded noise added to the output `y = x[0]` (every plant of
+   this package has its output as physical state 0):
+   `y_meas,k = y(t_k) + w_k`, `w_k ~ U[-noise, noise]` i.i.d., drawn with
+   `jax.random` from `seed` (the whole sequence `w_0..w_{N-1}` is one draw from
+   `PRNGKey(seed)`, seed a uint32: reproducible, and identical whether or not the call is
+   vmapped). Other components a controller may read (the PID's ideal derivative
+   `x2`, the BSC's full state) are sampled without noise.
+2. `u_k = controller(t_k, x_meas,k, c(t_k))[0]` from the controller's internal
+   state `c(t_k)` and the reference at `t_k`.
+3. `u_k` is held (ZOH) on `[t_k, t_{k+1}]`; the last interval ends at `t1` (it is
+   shorter when `t1` is not a multiple of `Ts`).
+
+**Between samples** one `diffrax.diffeqsolve` per interval (inside a `lax.scan`)
+integrates, exactly up to the solver's tolerance:
+
+- the plant under the held `u_k` (`plant.dynamics(t, x, u_k)`, `t` continuous);
+- the controller's internal states (observer, command filters, compensation,
+  adaptation, PID integral) *continuously*, driven by the **held sample**
+  `x_meas,k` (in particular the held `y_meas,k`), the **held input** `u_k`, the
+  reference at the continuous time `t`, and the internal states themselves. For
+  the proposed controller this means the NDSO (18), (21) is fed `y_meas,k` and the
+  applied `u_k` (not the `u` its law would give between samples); the adaptive
+  laws, filters (8) and compensation (38) use the law evaluated at
+  `(t, x_meas,k, c(t))`. For the PID the integral integrates `x1d(t) - y_meas,k`;
+  the BSC's filters and compensation use its law at the held full state.
+
+With `controller_update="euler"` the controller's internal states are instead
+updated once per sample, as a digital implementation would: `c_{k+1} = c_k +
+(t_{k+1} - t_k) c'(t_k, x_meas,k, c_k)` (forward Euler; the rate at the sample is
+the one driven by `u_k`), and only the plant is integrated between samples.
+
+Why both: in the `continuous` mode the NDSO's innovation `y_meas,k - xhat_1(t)`
+drifts within each interval (`xhat_1` moves, the sample is held) while `u_k`, which
+cancels that innovation at `t_k` through the drift term `(l_k/sigma)(y - xhat_1)`
+with `l_3 = delta^3 = 8e9`, does not: the paper's proposed controller is then
+driven into a regime (measured, preset `paper`, from its initial state) where
+`theta_hat` decays to 0 and the velocity stalls below the 1 m/s limit (0.86 m/s
+at Ts = 1e-6 s, 0.38 m/s at 1e-5 s) and it does not track. The `euler` mode keeps
+the law's cancellation exact at every sample.
+
+**Metrics** are those of `ehsjax._metrics.compute_metrics` (steady window `[2, t1]`
+or `[t1/2, t1]`, transient `[0, 1]`) on the true error `x1 - x1d` and the applied
+(held) `u`, on a fine grid: `t = 0` plus `M = ceil(Ts / metric_dt)` equally spaced
+points in every interval (so the spacing is `Ts` when `Ts <= metric_dt`, else
+`Ts/M <= metric_dt`), evaluated by the interval solves' own output (not
+interpolated between samples).
+
+**Divergence** (result code 1) is checked at every sample (plant valid region,
+finite states, `|e| <= bounds.error_bound`, `|u_k| <= bounds.u_bound`) and, as in
+`simulate`, after every accepted step inside the intervals (by a `diffrax.Event`:
+valid region, finite states, error bound). An interval solve that exhausts its
+step budget (`solver.max_steps` per interval if given, else
+`ceil(2.5e6 Ts) + 2000`) gives code 2, any other solver failure code 3. After a
+failure the remaining intervals are zero-length solves
+(no steps) and the failed run's error metrics are `inf`, as in `simulate`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import time
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._core._metrics import compute_metrics
+from .._core._reference import paper_reference
+from .._core._results import result_code, tree_finite
+from ._options import DEFAULT_OPTIONS, Options, Solver, check_horizon
+
+MAX_SAMPLES = 10_000_000
+
+
+def check_sampling(t1: float, Ts, noise) -> tuple[float, float]:
+    """Validate `Ts` (`0 < Ts <= t1`) and `noise` (`>= 0`); errors name the value."""
+    if isinstance(Ts, bool) or not isinstance(Ts, int | float | np.floating | np.integer):
+        raise ValueError(f"sampling period Ts must be a number of seconds; got Ts={Ts!r}")
+    Ts = float(Ts)
+    if not math.isfinite(Ts) or Ts <= 0:
+        raise ValueError(f"sampling period Ts must be finite and > 0 s; got Ts={Ts!r}")
+    if Ts > t1:
+        raise ValueError(f"sampling period Ts={Ts!r} s must be <= the horizon t1={t1!r} s")
+    if isinstance(noise, bool) or not isinstance(noise, int | float | np.floating | np.integer):
+        raise ValueError(f"measurement noise bound must be a number (m); got noise={noise!r}")
+    noise = float(noise)
+    if not math.isfinite(noise) or noise < 0:
+        raise ValueError(f"measurement noise bound must be finite and >= 0; got noise={noise!r}")
+    n = n_samples(t1, Ts)
+    if n > MAX_SAMPLES:
+        raise ValueError(f"t1/Ts = {t1!r}/{Ts!r} gives {n} samples, more than the limit {MAX_SAMPLES}")
+    return Ts, noise
+
+
+def n_samples(t1: float, Ts: float) -> int:
+    """`N = ceil(t1/Ts)` (a ratio within 1e-9 of an integer is taken as that integer)."""
+    r = t1 / Ts
+    return max(1, int(round(r)) if abs(r - round(r)) < 1e-9 * max(1.0, r) else int(math.ceil(r)))
+
+
+def _interval_field(t, y, args):
+    plant, controller, reference, u_held, x_meas = args
+    xp, cs = y
+    return plant.dynamics(t, xp, u_held), controller.held_rates(t, x_meas, cs, u_held, plant, reference)
+
+
+def _plant_only_field(t, y, args):
+    plant, _, _, u_held, _ = args
+    xp, cs = y
+    return plant.dynamics(t, xp, u_held), jax.tree_util.tree_map(jnp.zeros_like, cs)
+
+
+CONTROLLER_UPDATES = ("continuous", "euler")
+
+
+def _interval_budget(solver: Solver, Ts: float) -> tuple[int, int]:
+    """`(max_steps, fixed_substeps)` per interval."""
+    if solver.adaptive:
+        if solver.max_steps is not None:
+            return solver.max_steps, 0
+        # 250e3 steps/s is twice the BSC's average; the first 20 ms need ~10x more.
+        return int(math.ceil(2_500_000 * Ts)) + 2_000, 0
+    sub = max(1, int(math.ceil(Ts / solver.dt - 1e-9)))
+    return sub + 4, sub
+
+
+def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, seed, *,
+                    options: Options = DEFAULT_OPTIONS, save_samples: bool = True,
+                    controller_update: str = "continuous"):
+    """The traceable core (jit / vmap friendly over everything but `t1`, `Ts`,
+    `options`, `save_samples`, `controller_update`, which fix the structure).
+
+    `noise` (bound [m]) and `seed` (integer) may be traced: vmap over them, over
+    plant parameters and gains.
+
+    Returns `(ts_grid, em, code, num_steps, samples)`: `em[:, 0]` the error
+    `x1 - x1d` and `em[:, 1]` the applied `u` on `ts_grid`; `samples` a dict
+    (`t`, `x` true physical state, `y_meas`, `u`, `controller_state`, at each
+    sample, before the sample's update) or None.
+    """
+    if controller_update not in CONTROLLER_UPDATES:
+        raise ValueError(f"controller_update must be one of {CONTROLLER_UPDATES}; got {controller_update!r}")
+    euler = controller_update == "euler"
+    metric_dt, solver, bounds = options.metric_dt, options.solver, options.bounds
+    field = _plant_only_field if euler else _interval_field
+    N = n_samples(t1, Ts)
+    M = max(1, int(math.ceil(Ts / metric_dt - 1e-9)))
+    max_steps, fixed_sub = _interval_budget(solver, Ts)
+    dsolver, ctrl = solver.build()
+    key = jax.random.PRNGKey(seed)
+    w = jax.random.uniform(key, (N,), dtype=jnp.float64, minval=-1.0, maxval=1.0)
+    noise = jnp.asarray(noise, jnp.float64)
+    ks = jnp.arange(N)
+    frac = jnp.arange(1, M + 1, dtype=jnp.float64) / M
+
+    def err_fn(t, y, args):
+        plant_, _, ref_, u_held, _ = args
+        return plant_.to_strict_feedback(y[0])[0] - ref_(t)[0]
+
+    event = None
+    if bounds.enabled:
+        def cond_fn(t, y, args, **kwargs):
+            plant_, _, ref_, _, _ = args
+            xp_, cs_ = y
+            e_ = plant_.to_strict_feedback(xp_)[0] - ref_(t)[0]
+            return plant_.diverged(xp_) | ~tree_finite(cs_) | ~(jnp.abs(e_) <= bounds.error_bound)
+
+        event = diffrax.Event(cond_fn)
+
+    def body(carry, inp):
+        xp, cs, dt_guess, code = carry
+        k, wk = inp
+        ta = k * Ts
+        tb = jnp.minimum((k + 1) * Ts, t1)
+        x_meas = xp.at[0].add(noise * wk)
+        u, dcs_k = controller(ta, x_meas, cs, plant, reference)
+        e = plant.to_strict_feedback(xp)[0] - reference(ta)[0]
+        bad = plant.diverged(xp) | ~tree_finite(cs) | ~jnp.isfinite(u)
+        if bounds.enabled:
+            bad = bad | ~(jnp.abs(e) <= bounds.error_bound) | ~(jnp.abs(u) <= bounds.u_bound)
+        code = jnp.where((code == 0) & bad, 1, code)
+        alive = code == 0
+        u_safe = jnp.where(alive, u, 0.0)
+        t0 = jnp.where(alive, ta, tb)  # a failed run: zero-length solves from here on
+        ts_save = t0 + (tb - t0) * frac
+        if fixed_sub:
+            dt0 = (tb - ta) / fixed_sub
+        else:
+            dt0 = jnp.clip(dt_guess, 1e-12, tb - ta)
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field), dsolver, t0=t0, t1=tb, dt0=dt0, y0=(xp, cs),
+            args=(plant, controller, reference, u_safe, x_meas),
+            saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=err_fn), diffrax.SubSaveAt(t1=True)]),
+            stepsize_controller=ctrl, max_steps=max_steps, throw=False, event=event,
+        )
+        scode = result_code(sol.result)
+        xp_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][0])
+        cs_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][1])
+        if euler:  # c_{k+1} = c_k + (t_{k+1} - t_k) c'(t_k, x_meas,k, c_k)
+            cs_new = jax.tree_util.tree_map(lambda a, d: a + (tb - ta) * d, cs, dcs_k)
+        ok_int = alive & (scode == 0)
+        code = jnp.where(alive & (scode != 0), scode, code)
+        xp_next = jnp.where(ok_int, xp_new, xp)
+        cs_next = jax.tree_util.tree_map(lambda a, b: jnp.where(ok_int, a, b), cs_new, cs)
+        nacc = sol.stats["num_accepted_steps"]
+        dt_next = jnp.where(ok_int & (nacc > 0), (tb - ta) / jnp.maximum(nacc, 1), dt_guess)
+        e_out = jnp.where(ok_int, sol.ys[0], jnp.nan)
+        u_out = jnp.where(ok_int, jnp.full((M,), u), jnp.nan)
+        out = (e_out, u_out, sol.stats["num_steps"])
+        if save_samples:
+            out = out + ((ta, xp, x_meas[0], u, cs),)
+        return (xp_next, cs_next, dt_next, code), out
+
+    xp0 = plant.initial_state()
+    cs0 = controller.init(plant, reference)
+    carry0 = (xp0, cs0, jnp.asarray(float(solver.dt)), jnp.asarray(0))
+    (_, _, _, code), outs = jax.lax.scan(body, carry0, (ks, w))
+    e_int, u_int, steps = outs[0], outs[1], outs[2]
+    e0 = plant.to_strict_feedback(xp0)[0] - reference(0.0)[0]
+    u0 = u_int[0, 0]
+    ta = ks * Ts
+    tb = jnp.minimum((ks + 1) * Ts, t1)
+    ts_grid = jnp.concatenate([jnp.zeros(1), (ta[:, None] + (tb - ta)[:, None] * frac[None, :]).ravel()])
+    em = jnp.stack([jnp.concatenate([e0[None], e_int.ravel()]), jnp.concatenate([u0[None], u_int.ravel()])], axis=1)
+    samples = None
+    if save_samples:
+        tk, xk, yk, uk, ck = outs[3]
+        samples = {"t": tk, "x": xk, "y_meas": yk, "u": uk, "controller_state": ck}
+    return ts_grid, em, code, jnp.sum(steps), samples
+
+
+def sampled_metrics(plant, controller, reference, t1, Ts, noise, seed, *, options=DEFAULT_OPTIONS,
+                    controller_update="continuous"):
+    """Traceable metrics of one sampled run (vmap this over noise, seed, gains, plant
+    parameters). Returns `(metrics, code, num_steps)`."""
+    steady, transient_end = options.windows(t1)
+    ts, em, code, steps, _ = sampled_rollout(plant, controller, reference, t1, Ts, noise, seed, options=options,
+                                             save_samples=False, controller_update=controller_update)
+    return compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady, transient_end=transient_end), code, steps
+
+
+@eqx.filter_jit
+def _sampled_jit(plant, controller, reference, t1, Ts, noise, seed, options, save_samples, controller_update):
+    steady, transient_end = options.windows(t1)
+    ts, em, code, steps, samples = sampled_rollout(plant, controller, reference, t1, Ts, noise, seed, options=options,
+                                                   save_samples=save_samples, controller_update=controller_update)
+    m = compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady, transient_end=transient_end)
+    return ts, em, code, steps, samples, m
+
+
+@eqx.filter_jit
+def _sampled_batch_jit(plant, controller, reference, t1, Ts, noises, seeds, options, controller_update):
+    def one(nz, sd):
+        return sampled_metrics(plant, controller, reference, t1, Ts, nz, sd, options=options,
+                               controller_update=controller_update)
+
+    return jax.vmap(one)(noises, seeds)
+
+
+@dataclasses.dataclass
+class SampledSimulation:
+    """Result of [`simulate_sampled`][]."""
+
+    t_metric: np.ndarray
+    error_metric: np.ndarray  # true x1 - x1d on t_metric
+    u_metric: np.ndarray  # applied (held) u on t_metric
+    samples: dict  # per sample: t, x (true physical state), y_meas, u, controller_state
+    metrics: dict
+    result: int
+    stats: dict
+    meta: dict
+
+
+def _check_update(controller_update):
+    if controller_update not in CONTROLLER_UPDATES:
+        raise ValueError(f"controller_update must be one of {CONTROLLER_UPDATES}; got {controller_update!r}")
+
+
+def _check_seed(seed):
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not (0 <= seed < 2**32):
+        raise ValueError(f"seed must be an integer in [0, 2**32); got seed={seed!r}")
+    return int(seed)
+
+
+def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: float = 1e-4, *, noise: float = 0.0,
+                     seed: int = 0, options: Options = DEFAULT_OPTIONS, save_samples: bool = True,
+                     controller_update: str = "continuous") -> SampledSimulation:
+    """Sampled-data simulation of any controller with a zero-order hold on `u`.
+
+    See the module docstring for exactly what is sampled, held and integrated.
+    `Ts` is the sampling period [s] (`0 < Ts <= t1`), `noise` the bound [m] of the
+    uniform measurement noise on `y` (`>= 0`), `seed` its random seed. The
+    `options.solver` integrates each interval (adaptive: the first trial step is the
+    previous interval's mean accepted step; fixed: `ceil(Ts/dt)` equal steps);
+    `options.metric_dt`, the windows and the bounds are as for `simulate`.
+    """
+    reference = paper_reference() if reference is None else reference
+    t1 = check_horizon(t1)
+    Ts, noise = check_sampling(t1, Ts, noise)
+    seed = _check_seed(seed)
+    _check_update(controller_update)
+    options.check(t1)
+    controller.init(plant, reference)
+    solver, metric_dt = options.solver, options.metric_dt
+    start = time.perf_counter()
+    # noise and seed as arrays: traced, so new values do not recompile
+    out = _sampled_jit(plant, controller, reference, t1, Ts, jnp.asarray(noise, jnp.float64),
+                       jnp.asarray(seed, jnp.uint32), options, save_samples, controller_update)
+    out = jax.block_until_ready(out)
+    wall = time.perf_counter() - start
+    ts, em, code, steps, samples, m = jax.tree_util.tree_map(np.asarray, out)
+    metrics = {k: (bool(v) if k == "success" else float(v)) for k, v in m.items()}
+    M = max(1, int(math.ceil(Ts / metric_dt - 1e-9)))
+    meta = {
+        "Ts": Ts, "n_samples": n_samples(t1, Ts), "noise_bound": noise, "seed": seed,
+        "noise_model": "y_meas = y + w, w ~ U[-noise, noise] i.i.d. per sample (jax.random, PRNGKey(seed))",
+        "hold": "zero-order hold on u",
+        "controller_update": controller_update + (
+            ": controller states integrate continuously on the held sample and the held u" if controller_update ==
+            "continuous" else ": controller states updated once per sample by forward Euler at the sample"),
+        "interval_max_steps": _interval_budget(solver, Ts)[0],
+        **options.describe(t1), "metric_grid": f"t=0 plus {M} point(s) per sampling interval",
+        "wall_time_s_including_any_compile": wall, "controller": controller.display_name(), "gains": controller.gains(),
+        "plant": type(plant).__name__, "plant_parameters": plant.parameters(),
+    }
+    return SampledSimulation(ts, em[:, 0], em[:, 1], samples if samples is not None else {}, metrics, int(code),
+                             {"num_steps": int(steps)}, meta)
+
+
+def sampled_batch(plant, controller, reference=None, t1: float = 3.0, Ts: float = 1e-4, *, noises=(0.0,),
+                  seeds=None, options: Options = DEFAULT_OPTIONS, controller_update: str = "continuous") -> dict:
+    """Several noise bounds (and seeds) at one `Ts` in one vmapped, compiled call.
+
+    Returns `{"metrics": name -> array, "result": codes, "num_steps": array}`.
+    """
+    reference = paper_reference() if reference is None else reference
+    t1 = check_horizon(t1)
+    noises = [float(v) for v in np.atleast_1d(np.asarray(noises, dtype=np.float64))]
+    for nz in noises:
+        Ts, _ = check_sampling(t1, Ts, nz)
+    seeds = [0] * len(noises) if seeds is None else [_check_seed(int(s)) for s in np.atleast_1d(seeds)]
+    if len(seeds) != len(noises):
+        raise ValueError(f"need one seed per noise bound; got {len(seeds)} seeds for {len(noises)} bounds")
+    _check_update(controller_update)
+    options.check(t1)
+    controller.init(plant, reference)
+    m, code, steps = _sampled_batch_jit(plant, controller, reference, t1, Ts, jnp.asarray(noises),
+                                        jnp.asarray(seeds, dtype=jnp.uint32), options, controller_update)
+    m, code, steps = jax.tree_util.tree_map(np.asarray, jax.block_until_ready((m, code, steps)))
+    return {"metrics": m, "result": code.astype(int), "num_steps": steps}
