@@ -1,10 +1,15 @@
-"""Writing outputs: atomically, with the umask's permissions, never half-written."""
+"""Writing outputs: checked before anything is computed, written atomically with the
+umask's permissions, never half-written (not even on SIGTERM or Ctrl-C)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
+import math
 import os
+import signal
 import tempfile
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -23,47 +28,155 @@ def check_output_path(path: str | Path, ext: str, what: str = "--out") -> Path:
         raise CLIError(f"{what} must end in {ext}; got {str(path)!r}")
     if p.is_dir():
         raise CLIError(f"{what} {str(path)!r} is an existing directory, not a file")
+    _check_parent(p, what)
+    if p.exists() and not os.access(p, os.W_OK):
+        raise CLIError(f"{what}: {str(path)!r} exists and is not writable")
+    return p
+
+
+def check_output_folder(path: str | Path, what: str = "--out") -> Path:
+    """Refuse, before anything is computed, an output folder that cannot be used: an
+    existing file, a missing or non-directory parent, an unwritable folder. The folder
+    itself is not created here (create it only once every input is validated)."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise CLIError(f"{what} {str(path)!r} is an existing file, not a folder")
+    if p.is_dir():
+        if not os.access(p, os.W_OK | os.X_OK):
+            raise CLIError(f"{what}: output folder {str(path)!r} is not writable")
+        return p
+    _check_parent(p, what, creating=str(path))
+    return p
+
+
+def _check_parent(p: Path, what: str, creating: str | None = None) -> None:
     parent = p.parent if str(p.parent) else Path(".")
+    tail = f" (to create {creating!r} in)" if creating else ""
     if not parent.exists():
-        raise CLIError(f"{what}: output folder {str(parent)!r} does not exist")
+        # A parent under a file also lands here (`exists()` is False through a file).
+        above = next((a for a in parent.parents if a.exists()), None)
+        if above is not None and not above.is_dir():
+            raise CLIError(f"{what}: {str(above)!r} is a file, not a folder")
+        raise CLIError(f"{what}: output folder {str(parent)!r} does not exist{tail}")
     if not parent.is_dir():
         raise CLIError(f"{what}: {str(parent)!r} is a file, not a folder")
     if not os.access(parent, os.W_OK | os.X_OK):
-        raise CLIError(f"{what}: output folder {str(parent)!r} is not writable")
-    return p
+        raise CLIError(f"{what}: output folder {str(parent)!r} is not writable{tail}")
+
+
+def _umask() -> int:
+    # os.umask can only be read by setting it; set it straight back.
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+class _Terminated(SystemExit):
+    """Raised by the temporary SIGTERM handler of `atomic_write` (exit status 143 = 128 + 15)."""
+
+
+@contextlib.contextmanager
+def _signals_raise():
+    """While writing, SIGTERM raises (like Ctrl-C raises KeyboardInterrupt) so that the
+    `finally` of `atomic_write` removes the temporary file; the previous handlers are
+    restored afterwards. Signal handlers can only be set from the main thread."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise _Terminated(128 + signum)
+
+    previous = {}
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        try:
+            previous[sig] = signal.signal(sig, handler)
+        except (ValueError, OSError):  # pragma: no cover - not settable here
+            pass
+    try:
+        yield
+    finally:
+        for sig, old in previous.items():
+            signal.signal(sig, old if old is not None else signal.SIG_DFL)
 
 
 def atomic_write(path: str | Path, write_fn, suffix: str):
     """Write through a temporary file in the same folder, then rename: nothing
-    half-written is ever left at `path`."""
+    half-written is ever left at `path`, and no temporary file is left behind (also
+    on an exception, SIGTERM or Ctrl-C). The file gets the permissions a plain
+    `open` would give (`0o666 & ~umask`), not mkstemp's 0600."""
     path = Path(path)
-    if path.parent and not path.parent.exists():
-        raise CLIError(f"output folder {str(path.parent)!r} does not exist")
-    fd, tmp = tempfile.mkstemp(dir=str(path.parent or "."), suffix=suffix)
-    os.close(fd)
-    try:
-        write_fn(tmp)
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.remove(tmp)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.exists():
+        raise CLIError(f"output folder {str(folder)!r} does not exist")
+    with _signals_raise():
+        fd, tmp = tempfile.mkstemp(dir=str(folder), prefix=f".{path.name}.", suffix=suffix)
+        os.close(fd)
+        try:
+            write_fn(tmp)
+            os.chmod(tmp, 0o666 & ~_umask())
+            os.replace(tmp, path)
+        finally:
+            if os.path.exists(tmp):
+                os.remove(tmp)
+
+
+# ---- strict JSON ---------------------------------------------------------------------
+def json_ready(doc):
+    """`(doc, non_finite)`: `doc` with numpy scalars/arrays as Python values and every
+    non-finite float (NaN, +-Infinity) replaced by None; `non_finite` lists the
+    dotted key paths that were replaced (`controllers.bsc.max_abs_u`, `history.cost[3]`)."""
+    bad: list[str] = []
+
+    def walk(o, where):
+        if isinstance(o, dict):
+            return {str(k): walk(v, f"{where}.{k}" if where else str(k)) for k, v in o.items()}
+        if isinstance(o, list | tuple):
+            return [walk(v, f"{where}[{i}]") for i, v in enumerate(o)]
+        if isinstance(o, np.ndarray):
+            return walk(o.tolist(), where)
+        if isinstance(o, bool | np.bool_):
+            return bool(o)
+        if isinstance(o, int | np.integer):
+            return int(o)
+        if isinstance(o, float | np.floating):
+            if not math.isfinite(float(o)):
+                bad.append(where or "(top level)")
+                return None
+            return float(o)
+        if o is None or isinstance(o, str):
+            return o
+        if isinstance(o, Path):
+            return str(o)
+        arr = np.asarray(o) if hasattr(type(o), "__array__") else None  # noqa: layout (jax arrays)
+        if arr is not None and arr.dtype.kind in "biuf":
+            return walk(arr.tolist() if arr.ndim else arr.item(), where)
+        return str(o)
+
+    return walk(doc, ""), bad
+
+
+def _note(bad: list[str]) -> str:
+    shown = ", ".join(bad[:20]) + (f" and {len(bad) - 20} more" if len(bad) > 20 else "")
+    return f"{len(bad)} non-finite value(s) (NaN or infinity) written as null: {shown}"
 
 
 def write_json(path: str | Path, doc) -> None:
-    """`doc` as indented JSON, atomically."""
+    """`doc` as indented, strict JSON (no NaN/Infinity: such values become null and a
+    `notes` entry of the document says which keys they were), atomically."""
+    clean, bad = json_ready(doc)
+    if bad and isinstance(clean, dict):
+        notes = clean.get("notes")
+        notes = list(notes) if isinstance(notes, list) else ([] if notes is None else [notes])
+        clean["notes"] = notes + [_note(bad)]
+    text = json.dumps(clean, indent=2, allow_nan=False)
 
     def write(tmp):
         with open(tmp, "w") as f:
-            f.write(json.dumps(doc, indent=2, default=_json_default))
+            f.write(text)
 
     atomic_write(path, write, ".json")
 
 
 def write_figure(path: str | Path, fig) -> None:
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), ".png")
-
-
-def _json_default(o):
-    if isinstance(o, float | np.floating):
-        return float(o)
-    return str(o)

@@ -61,7 +61,8 @@ def _controller_record(plant, c, s) -> dict:
 
 def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1, gains: dict | None = None,
                   plant_overrides: dict | None = None, reference=None, options=DEFAULT_OPTIONS, figures: bool = True,
-                  controllers=("pid", "bsc", "proposed", "proposed-limited", "proposed-revised"), log=print) -> dict:
+                  controllers=("pid", "bsc", "proposed", "proposed-limited", "proposed-revised", "adrc"),
+                  log=print) -> dict:
     """Run the comparison of Section 5, write `metrics.json` and figures into `out`.
 
     `gains` (a gains file's contents) apply to the proposed controllers (both

@@ -15,6 +15,7 @@ HELD_OUT_REFERENCES = (
                                {"amplitude": 0.05, "frequency_hz": 1.1, "phase": 1.0}]},
     {"offset": 0.2, "sines": [{"amplitude": 0.15, "frequency_hz": 0.6, "phase": 0.5}]},
 )
+"""Sum-of-sines references (as `SineSumReference.from_dict` input) never seen in tuning, used to test generalisation."""
 PERTURBED = ("m", "beta", "Ct", "b1", "b2", "Fext")
 
 

@@ -23,12 +23,16 @@ from ._params import random_samples
 from ._sweep import SweepResult, sweep
 
 MC_PARAMETERS = ("m", "beta", "Ct", "b1", "b2", "Fext", "V10", "V20")
+"""Plant parameters `montecarlo` draws by default: mass, bulk modulus, leakage, friction, load, dead volumes."""
 QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
 TABLE_METRICS = ("max_abs_error_steady", "rms_error_steady")
 
 
 @dataclasses.dataclass
 class MonteCarloResult:
+    """Result of [`montecarlo`][ehsjax.montecarlo]: the underlying sweep (per-sample parameters,
+    metrics, codes), the quantile table, the spread and the seed."""
+
     sweep: SweepResult
     table: dict
     spread: float

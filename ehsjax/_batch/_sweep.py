@@ -115,6 +115,8 @@ def _run_chunks(plant, controller, reference, spec, values, t1, ts_metric, optio
     outs = []
     t_start = time.perf_counter()
     t_first = None
+    if progress:
+        progress(0, n)
     for i in range(n_chunks):
         v = jax.device_put(jnp.asarray(values_p[i * chunk:(i + 1) * chunk]), sharding)
         out = _batched(plant, controller, reference, tuple(spec), v, t1, ts_metric, options)

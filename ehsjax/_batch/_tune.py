@@ -47,7 +47,8 @@ def lower_bound(name: str, iota: float) -> tuple[float, str]:
         return (7.0 + iota) / 2.0, "2 omega_k - 7 - iota > 0 (72)"
     if pub == "lambda":
         return 0.0, "lambda_k > 0 (72)"
-    if pub in ("gamma", "eta", "delta", "sigma", "tau", "Kp", "Ki", "Kd", "theta0", "l_coeff", "vlimit", "z_eps"):
+    if pub in ("gamma", "eta", "delta", "sigma", "tau", "Kp", "Ki", "Kd", "theta0", "l_coeff", "vlimit", "z_eps",
+               "omega_o", "omega_c", "b0_scale"):
         return 0.0, f"{pub} > 0"
     raise ValueError(f"gain {name!r} cannot be tuned (no constraint known for it)")
 
@@ -108,6 +109,10 @@ def rollout_terms(plant, controller, spec, values, reference, t1, ts, options, s
 
 @dataclasses.dataclass
 class TuneResult:
+    """Result of [`tune`][ehsjax.tune]: initial and best gains per start, the best start, its
+    gains by name, the history per iteration (cost, steady RMS error, observer-margin ceiling,
+    rejected steps, parameters) and `meta` (how it was obtained)."""
+
     names: list[str]
     initial: np.ndarray  # (K, P)
     final: np.ndarray  # (K, P) best iterate per start
@@ -264,3 +269,4 @@ def tune(
     history = {k: np.stack(v) for k, v in hist.items()}
     return TuneResult(names, inits, final, bs, best_gains, history, meta)
 DEFAULT_TUNE_PARAMS = DEFAULT_PARAMS
+"""The gains `tune` adjusts by default: kappa1-3, omega2-3, gamma2-3."""

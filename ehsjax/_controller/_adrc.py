@@ -83,7 +83,7 @@ class ADRC(AbstractController):
     plant; else the simulated plant), evaluated at the measured output at every
     instant, in the ESO and in the law alike. For the EHS that is
     `g1 g2 g3 = g3(y, P1 = P2 = (Ps + Pt)/2) / m`, the same `g3` at nominal pressures
-    the proposed controller uses; it varies by about 4 % over the stroke (through the
+    the proposed controller uses; it varies by 4.5 % over the stroke (through the
     chamber volumes), so it is kept position-dependent rather than frozen, and
     what differs from the true `g3` (pressures, sign of `u`) goes into `z_{n+1}`.
     `known_g(y, xhat)` is handed `xhat = (z_1, ..., z_n)`; the plants in ehsjax
@@ -107,7 +107,12 @@ class ADRC(AbstractController):
     Defaults: `omega_o = 1950` rad/s, `omega_c = omega_o/4 = 487.5` rad/s, by the
     measured rule of `benchmarks/adrc_bandwidth.py`: the largest `omega_o` whose
     peak `|u|` on the paper preset and reference is no more than
-    `proposed-revised`'s (see `DEFAULT_OMEGA_O`).
+    `proposed-revised`'s (see `DEFAULT_OMEGA_O`). Measured there (t1 = 4 s, steady
+    window [2, 4] s, default options): max |e| 7.6e-5 m against proposed-revised's
+    4.6e-7 m, at 6.4e3 solver steps per simulated second against 7.8e4. The
+    residual is the ESO's lag behind a fast total disturbance: `F` is dominated by
+    the hydraulic stiffness term `-(A1^2/V1 + A2^2/V2) beta v / m` (about 9.5e5 v
+    m/s^3), and the error scales about as `1/(omega_o omega_c^3)`.
     """
 
     name: ClassVar[str] = "adrc"

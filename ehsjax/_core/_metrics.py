@@ -13,6 +13,7 @@ METRIC_NAMES = (
     "max_abs_u",
     "success",
 )
+"""Names of the metrics every loop reports (errors in the output's units, m for the EHS; `max_abs_u` in V)."""
 
 def steady_window(t1: float, steady_start: float = 2.0) -> tuple[float, float]:
     """`[2 s, t1]` as specified; for horizons of 2 s or less, `[t1/2, t1]` (stated in outputs)."""

@@ -14,6 +14,7 @@ RESULT_CODES = {
     MAX_STEPS: "solver step budget (max_steps) exhausted",
     SOLVER_FAILURE: "solver failure",
 }
+"""Integer result code -> meaning; every loop reports one per run (0 = success)."""
 
 
 def result_code(diffrax_result):

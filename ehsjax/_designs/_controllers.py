@@ -34,10 +34,13 @@ CONTROLLER_NOTES = {
         "(omega_c = omega_o/4) with b0 = g1 g2 g3 at nominal pressures; the proposed controller's information"
     ),
 }
+"""Name -> one-line description of every named controller design of `make_controller`."""
 CONTROLLERS = tuple(CONTROLLER_NOTES)
+"""The names `make_controller` knows, in the order of `CONTROLLER_NOTES`."""
 # The plant model each named controller is designed for.
 CONTROLLER_PLANT = {name: ("ehs-valve" if name == "proposed-valve" else "ehs") for name in CONTROLLERS}
 PLANT_MODELS = {"ehs": ehs_preset, "ehs-valve": ehs_valve_preset}
+"""Plant model name -> preset factory (`ehs`: the paper's 4-state EHS; `ehs-valve`: with spool dynamics)."""
 # Short labels for tables, legends and figures: the CLI names themselves.
 LABELS = {name: name for name in CONTROLLERS}
 

@@ -9,6 +9,7 @@ from .._core._rbf import GaussianRBF
 
 # Section 5's reported steady tracking levels [m] (the paper's only numbers for them).
 PAPER_REPORTED = {"pid": 1.15e-4, "bsc": 2.5e-5}
+"""Section 5's reported steady tracking levels [m] per controller (PID, BSC); the paper gives no number for the proposed controller."""
 PAPER_TEXT = {
     "pid": "+-1.15e-4 m",
     "bsc": "+-2.5e-5 m",
@@ -16,6 +17,7 @@ PAPER_TEXT = {
     "proposed-limited": "(variant, not in the paper)",
     "proposed-revised": "(variant, not in the paper)",
     "proposed-weights": "(variant, not in the paper)",
+    "adrc": "(output-feedback baseline, not in the paper)",
 }
 # proposed-revised: the step-3 basis width [N] (half the 250 N centre spacing); see CONTROLLER_NOTES.
 REVISED_WIDTH3 = 125.0

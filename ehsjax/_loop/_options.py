@@ -100,9 +100,11 @@ class Solver(eqx.Module):
 # Fixed steps were rejected: at 1e-5 s the BSC transient (|u| up to 6e4 V against
 # near-saturated chamber pressures) is numerically unstable.
 DEFAULT_SOLVER = Solver("tsit5", dt=1e-7, rtol=1e-9, atol=1e-11)
+"""The default solver (chosen by measurement, see the benchmarks page)."""
 # A very tight reference for checks (Dopri8 at rtol 1e-12 exhausts even 1e6 steps on
 # the BSC's stiff first 20 ms; Tsit5 at 1e-11 converges, see benchmarks/solver_choice.py).
 REFERENCE_SOLVER = Solver("tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000)
+"""A very tight solver for accuracy checks of the default."""
 
 
 class Bounds(eqx.Module):
@@ -167,6 +169,7 @@ class Options(eqx.Module):
 
 
 DEFAULT_OPTIONS = Options()
+"""The default `Options`: `DEFAULT_SOLVER`, default `Bounds`, metrics every 1e-4 s, steady window from 2 s, transient to 1 s."""
 
 
 def check_horizon(t1) -> float:
@@ -179,5 +182,6 @@ def check_horizon(t1) -> float:
 
 
 def metric_grid(t1: float, metric_dt: float) -> np.ndarray:
+    """`round(t1/metric_dt) + 1` equally spaced times on `[0, t1]` (both ends included)."""
     n = int(round(t1 / metric_dt))
     return np.linspace(0.0, t1, n + 1)

@@ -233,11 +233,13 @@ PRESETS: dict[str, dict[str, float]] = {
     # cylinder can barely hold the 10 N load (see docs/model.md, "Presets and the leakage coefficient").
     "paper": {**_AS_PRINTED, "Ct": 1.8e-13},
 }
+"""Preset name -> every EHS parameter value (`paper-as-printed`: Section 5 exactly; `paper`: leakage read per bar)."""
 
 PRESET_NOTES: dict[str, str] = {
     "paper-as-printed": "Section 5 values exactly as printed (Ct = 1.8e-8 m^3/s/Pa)",
     "paper": "Section 5 values with Ct read per bar: 1.8e-8 m^3/s/bar = 1.8e-13 m^3/s/Pa",
 }
+"""Preset name -> one sentence saying how it differs from the printed values."""
 
 
 def ehs_preset(name: str = "paper", **overrides) -> EHS:

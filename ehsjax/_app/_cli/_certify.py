@@ -1,36 +1,188 @@
-"""`ehsjax certify`: the conditions (72) and Lemma 3's bounds for an NDSO design."""
+"""`ehsjax certify`: the conditions (72) and Lemma 3's bounds for an NDSO design, or
+(with `--scenario`) a scenario certificate of a closed-loop spec over a box of plants."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from ..._batch._falsify import falsify
+from ..._batch._scenario import SCENARIO_PARAMETERS, check_scenario_inputs, scenario_certificate, strict_json
+from ..._batch._spec import Spec
 from ..._certificate import certify
+from ..._loop._options import check_horizon
 from .._certificate_table import format_certificate
 from .._inputs import load_json_object
-from .._io import write_json
-from ._common import CLIError, add_common, setup
+from .._io import check_output_path, write_figure, write_json
+from .._progress import progress_bar
+from ._common import CLIError, add_common, add_solver, how, options_from, setup
 
-HELP = "stability conditions (72), Gamma1, Gamma2, C (69), Tc (70), bound (71)"
+HELP = ("stability conditions (72), Gamma1, Gamma2, C (69), Tc (70), bound (71); "
+        "--scenario: a probabilistic certificate of a spec over a box of plants")
+
+# Default spec of `--scenario` (EHS units), from the nominal proposed-revised run on the
+# paper preset at t1 = 2 s (Tsit5 rtol 1e-9 / atol 1e-11; steady window [1, 2] s):
+# steady max |e| = 4.60e-7 m, peak |u| = 101.8 V. e_max = 5e-6 m is about 10x that
+# error (room for a +-20% plant while still far below the PID's 5e-4 m); u_max = 200 V
+# is about 2x the peak input (the valve's input range is not given in the paper).
+DEFAULT_E_MAX = 5e-6
+DEFAULT_U_MAX = 200.0
+SCENARIO_DEFAULTS = {"epsilon": 0.01, "beta": 1e-3, "spread": 0.2, "params": ",".join(SCENARIO_PARAMETERS),
+                     "seed": 0, "t1": 2.0, "chunk_size": 64, "falsify_starts": 4, "falsify_steps": 10}
+# Options of the (72) report that a scenario run does not use, and the other way round.
+_ONLY_72 = {"bounds": "--bounds", "lambda0": "--lambda0"}
+_ONLY_SCENARIO = {"epsilon": "--epsilon", "beta": "--beta", "spread": "--spread", "params": "--params",
+                  "seed": "--seed", "t1": "--t1", "samples": "--samples", "e_max": "--e-max", "u_max": "--u-max",
+                  "rms_max": "--rms-max", "plot": "--plot", "chunk_size": "--chunk-size",
+                  "falsify_starts": "--falsify-starts", "falsify_steps": "--falsify-steps", "solver": "--solver",
+                  "rtol": "--rtol", "atol": "--atol", "dt": "--dt"}
 
 
 def add_arguments(p):
     add_common(p)
-    p.add_argument("--bounds", default=None, help="JSON of the bounds the paper leaves unknown (see docs)")
-    p.add_argument("--lambda0", type=float, default=0.5)
-    p.add_argument("--json", default=None)
+    add_solver(p)
+    p.add_argument("--bounds", default=None, help="(72) only: JSON of the bounds the paper leaves unknown (see docs)")
+    p.add_argument("--lambda0", type=float, default=None, help="(72) only: lambda0 of Lemma 3, in (0, 1) (default 0.5)")
+    p.add_argument("--json", default=None, help="write the certificate as (strict) JSON")
+    g = p.add_argument_group("scenario certificate (--scenario)")
+    g.add_argument("--scenario", action="store_true",
+                   help="certify a closed-loop spec over a box of plants by i.i.d. sampling (any controller)")
+    g.add_argument("--epsilon", type=float, default=None, help="violation probability, in (0, 1) (default 0.01)")
+    g.add_argument("--beta", type=float, default=None, help="1 - confidence, in (0, 1) (default 1e-3)")
+    g.add_argument("--spread", type=float, default=None, help="relative half-width of the box (default 0.2 = +-20%%)")
+    g.add_argument("--params", default=None,
+                   help=f"comma-separated plant parameters to draw (default {','.join(SCENARIO_PARAMETERS)})")
+    g.add_argument("--seed", type=int, default=None, help="seed of the draws (default 0)")
+    g.add_argument("--samples", type=int, default=None,
+                   help="N (default: the smallest N for which 0 violations give (epsilon, beta))")
+    g.add_argument("--e-max", type=float, default=None,
+                   help=f"bound on the steady max |e| [m] (default {DEFAULT_E_MAX:g})")
+    g.add_argument("--u-max", type=float, default=None, help=f"bound on max |u| [V] (default {DEFAULT_U_MAX:g})")
+    g.add_argument("--rms-max", type=float, default=None, help="bound on the steady RMS error [m] (default: none)")
+    g.add_argument("--t1", type=float, default=None, help="horizon [s] (default 2; steady window [t1/2, t1])")
+    g.add_argument("--chunk-size", type=int, default=None, help="configurations per batched call (default 64)")
+    g.add_argument("--falsify", action="store_true", help="then search the box for a worse plant by gradient")
+    g.add_argument("--falsify-starts", type=int, default=None, help="starts of the falsifier (default 4)")
+    g.add_argument("--falsify-steps", type=int, default=None, help="iterations of the falsifier (default 10)")
+    g.add_argument("--plot", default=None,
+                   help="PNG of the margin distribution (with --falsify also PLOT-falsification.png)")
+
+
+def _given(args, names):
+    return [flag for key, flag in names.items() if getattr(args, key, None) is not None]
 
 
 def run(args) -> int:
+    if args.scenario:
+        return _run_scenario(args)
+    if args.falsify:
+        raise CLIError("--falsify needs --scenario")
+    extra = _given(args, _ONLY_SCENARIO)
+    if extra:
+        raise CLIError(f"{', '.join(extra)} only apply with --scenario")
     if not args.controller.startswith("proposed"):
         raise CLIError(f"the certificate (72) is for the proposed controller; got --controller {args.controller!r}")
-    if not (0 < args.lambda0 < 1):
-        raise CLIError(f"--lambda0 must be in (0, 1); got {args.lambda0}")
+    lambda0 = 0.5 if args.lambda0 is None else args.lambda0
+    if not (0 < lambda0 < 1):
+        raise CLIError(f"--lambda0 must be in (0, 1); got {lambda0}")
+    if args.json:
+        check_output_path(args.json, ".json", "--json")
     plant, controller, _ = setup(args)
     bounds = load_json_object(args.bounds, "bounds") if args.bounds else None
-    cert = certify(controller, plant, bounds=bounds, lambda0=args.lambda0)
+    cert = certify(controller, plant, bounds=bounds, lambda0=lambda0)
     print(f"Stability certificate (72) for {controller.display_name()!r} on preset {args.preset!r}")
     print(format_certificate(cert))
     if args.json:
         d = cert.to_dict()
         d.update(preset=args.preset, controller=args.controller, gains=controller.gains())
         write_json(args.json, d)
+        print(f"wrote {args.json}")
+    return 0
+
+
+def _falsification_plot_path(plot: str) -> str:
+    p = Path(plot)
+    return str(p.with_name(p.stem + "-falsification.png"))
+
+
+def _run_scenario(args) -> int:
+    # Every input and output path is checked here, before anything is compiled.
+    extra = _given(args, _ONLY_72)
+    if extra:
+        raise CLIError(f"{', '.join(extra)} only apply to the (72) certificate, not with --scenario")
+    if not args.falsify and (args.falsify_starts is not None or args.falsify_steps is not None):
+        raise CLIError("--falsify-starts and --falsify-steps need --falsify")
+    a = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in SCENARIO_DEFAULTS.items()}
+    if args.json:
+        check_output_path(args.json, ".json", "--json")
+    if args.plot:
+        check_output_path(args.plot, ".png", "--plot")
+        if args.falsify:
+            check_output_path(_falsification_plot_path(args.plot), ".png", "--plot (falsification figure)")
+    spec = Spec(DEFAULT_E_MAX if args.e_max is None else args.e_max,
+                DEFAULT_U_MAX if args.u_max is None else args.u_max, args.rms_max)
+    t1 = check_horizon(a["t1"])
+    names = tuple(n.strip() for n in a["params"].split(",") if n.strip())
+    if not names:
+        raise CLIError("--params names no plant parameter")
+    if a["chunk_size"] <= 0:
+        raise CLIError(f"--chunk-size must be a positive integer; got {a['chunk_size']}")
+    for flag, key in (("--falsify-starts", "falsify_starts"), ("--falsify-steps", "falsify_steps")):
+        if a[key] < (1 if key == "falsify_starts" else 0):
+            raise CLIError(f"{flag} must be {'positive' if key == 'falsify_starts' else '>= 0'}; got {a[key]}")
+    plant, controller, ref = setup(args)
+    options = options_from(args)
+    options.check(t1)
+    # The certificate's own checks (epsilon, beta, box, parameter names, seed, N), still before any run.
+    _, _, n, _, box = check_scenario_inputs(plant, controller, spec, a["epsilon"], a["beta"], args.samples, a["seed"],
+                                            names, a["spread"], None)
+    if args.falsify and a["falsify_starts"] > n:
+        raise CLIError(f"--falsify-starts {a['falsify_starts']} exceeds the {n} samples it starts from")
+    print(f"ehsjax certify --scenario: {controller.display_name()!r} on preset {args.preset!r}; N = {n} plants "
+          f"uniform in +-{100 * a['spread']:g}% of {list(names)}, seed {a['seed']}; spec: stable, steady max |e| <= "
+          f"{spec.e_max:g} m, max |u| <= {spec.u_max:g} V" + (f", rms <= {spec.rms_max:g} m" if spec.rms_max else ""))
+    cert = scenario_certificate(plant, controller, spec, n_samples=n, epsilon=a["epsilon"], beta=a["beta"],
+                                spread=a["spread"], params=names, seed=a["seed"], reference=ref, t1=t1,
+                                options=options, chunk_size=a["chunk_size"], progress=progress_bar("certify"))
+    meta = cert.meta
+    print(cert.statement)
+    print(f"violations k = {cert.n_violations} of N = {cert.n_samples}; eps_k = {cert.epsilon_bound:.4g} at "
+          f"beta = {cert.beta:g}; N needed for (epsilon, beta) with 0 violations: {cert.n_required}")
+    w = cert.worst
+    print(f"worst sample #{w['index']}: smallest margin {w['smallest_margin']:.4g} (result {w['result']}); "
+          + ", ".join(f"{k} = {v:.4g}" for k, v in w["params"].items()))
+    print("  margins: " + ", ".join(f"{k} {v:.4g}" for k, v in w["margins"].items()))
+    nm = cert.nominal
+    print(f"nominal plant: smallest margin {nm['smallest_margin']:.4g} (result {nm['result']})")
+    print(f"({how(meta)}; {meta['wall_time_s']:.1f} s wall for {meta['n_configs']} runs incl. compile)")
+    fals = None
+    if args.falsify:
+        fals = falsify(plant, controller, spec, init=cert, starts=a["falsify_starts"], steps=a["falsify_steps"],
+                       seed=a["seed"], reference=ref, t1=t1, options=options, chunk_size=a["chunk_size"], log=print)
+        c = fals.comparison
+        fw = fals.worst
+        print(f"falsification: worst smallest margin {fw['smallest_margin']:.4g} (simulate, result {fw['result']}) "
+              f"from {c['start_worst_margin']:.4g} at the starts, in {c['gradient_rollouts']} rollouts + gradients, "
+              f"{c['gradient_wall_s_including_compile']:.0f} s; random: {c['random_worst_margin']:.4g} "
+              f"in {c['random_rollouts']} rollouts, {c['random_wall_s_including_compile']:.0f} s")
+        print("  worst found: " + ", ".join(f"{k} = {v:.4g}" for k, v in fw["params"].items()))
+    if args.plot:
+        from .._plot import fig_falsification, fig_scenario
+
+        write_figure(args.plot, fig_scenario(cert))
+        print(f"wrote {args.plot}")
+        if fals is not None:
+            write_figure(_falsification_plot_path(args.plot), fig_falsification(fals))
+            print(f"wrote {_falsification_plot_path(args.plot)}")
+    if args.json:
+        doc = cert.to_dict()
+        doc["how"].update(preset=args.preset, controller_preset=args.controller,
+                          plant_model=args.plant_model or "default for the controller")
+        doc.update(preset=args.preset, controller=args.controller, gains=controller.gains(), box_spread=a["spread"])
+        if fals is not None:
+            doc["falsification"] = fals.to_dict()
+        doc, n_bad = strict_json(doc)
+        if n_bad:
+            doc.setdefault("notes", []).append(f"{n_bad} further non-finite value(s) written as null")
+        write_json(args.json, doc)
         print(f"wrote {args.json}")
     return 0
