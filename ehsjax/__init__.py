@@ -20,6 +20,9 @@ from ._app._reproduce import run_reproduce as run_reproduce
 from ._app._tables import format_evaluation as format_evaluation
 from ._app._tables import format_montecarlo as format_montecarlo
 from ._app._tables import format_reproduce as format_reproduce
+from ._batch._distributed import init_distributed as init_distributed
+from ._batch._distributed import process_share as process_share
+from ._batch._distributed import sweep_distributed as sweep_distributed
 from ._batch._falsify import FalsificationResult as FalsificationResult
 from ._batch._falsify import falsify as falsify
 from ._batch._generalise import HELD_OUT_REFERENCES as HELD_OUT_REFERENCES

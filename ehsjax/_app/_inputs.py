@@ -1,4 +1,6 @@
-"""Reading the user's JSON inputs (gains, plant overrides, bounds) with errors that name the file."""
+"""Reading the user's JSON inputs (gains, plant overrides, references, bounds) with errors
+that name the file: a missing file, a folder, an unreadable or binary file, invalid JSON,
+a value of the wrong kind."""
 
 from __future__ import annotations
 
@@ -6,17 +8,34 @@ import json
 import math
 from pathlib import Path
 
+from .._core._reference import SineSumReference
+from ._io import CLIError
+
+
+def _read_json(path: str | Path, what: str):
+    p = Path(path)
+    if not p.exists():
+        raise CLIError(f"{what} file {str(path)!r} does not exist")
+    if p.is_dir():
+        raise CLIError(f"{what} file {str(path)!r} is a folder, not a JSON file")
+    try:
+        text = p.read_bytes().decode("utf-8")
+    except PermissionError:
+        raise CLIError(f"{what} file {str(path)!r} is not readable (permission denied)") from None
+    except UnicodeDecodeError:
+        raise CLIError(f"{what} file {str(path)!r} is not a text (UTF-8 JSON) file; is it a binary file?") from None
+    except OSError as e:
+        raise CLIError(f"{what} file {str(path)!r} cannot be read: {e.strerror or e}") from None
+    try:
+        return json.loads(text)
+    except json.JSONDecodeError as e:
+        raise CLIError(f"{what} file {str(path)!r} is not valid JSON: {e}") from None
+
 
 def load_json_object(path: str | Path, what: str) -> dict:
-    p = Path(path)
-    if not p.is_file():
-        raise ValueError(f"{what} file {str(path)!r} does not exist")
-    try:
-        d = json.loads(p.read_text())
-    except json.JSONDecodeError as e:
-        raise ValueError(f"{what} file {str(path)!r} is not valid JSON: {e}") from None
+    d = _read_json(path, what)
     if not isinstance(d, dict):
-        raise ValueError(f"{what} file {str(path)!r} must hold a JSON object of name -> value; got {type(d).__name__}")
+        raise CLIError(f"{what} file {str(path)!r} must hold a JSON object of name -> value; got {type(d).__name__}")
     return d
 
 
@@ -35,7 +54,7 @@ def load_gains(path: str | Path) -> dict:
         if k.startswith("vlimit") and v == math.inf:  # "no limit"
             continue
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ValueError(f"gain {k!r} in {str(path)!r} must be a finite number; got {v!r}")
+            raise CLIError(f"gain {k!r} in {str(path)!r} must be a finite number; got {v!r}")
     return d
 
 
@@ -43,5 +62,14 @@ def load_plant_overrides(path: str | Path) -> dict:
     d = load_json_object(path, "plant")
     for k, v in d.items():
         if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise ValueError(f"plant parameter {k!r} in {str(path)!r} must be a finite number; got {v!r}")
+            raise CLIError(f"plant parameter {k!r} in {str(path)!r} must be a finite number; got {v!r}")
     return d
+
+
+def load_reference(path: str | Path) -> SineSumReference:
+    """A sum-of-sines reference file: `{"offset": 0.25, "sines": [{"amplitude": 0.2, "frequency_hz": 0.5}]}`."""
+    d = _read_json(path, "reference")
+    try:
+        return SineSumReference.from_dict(d)
+    except ValueError as e:
+        raise CLIError(f"reference file {str(path)!r}: {e}") from None

@@ -85,10 +85,16 @@ def _signals_raise():
         return
 
     def handler(signum, frame):
+        if signum == signal.SIGINT:
+            raise KeyboardInterrupt
         raise _Terminated(128 + signum)
 
     previous = {}
     for sig in (signal.SIGTERM, signal.SIGINT):
+        current = signal.getsignal(sig)
+        # An ignored signal stays ignored; Python's own SIGINT handler already raises.
+        if current in (signal.SIG_IGN, signal.default_int_handler):
+            continue
         try:
             previous[sig] = signal.signal(sig, handler)
         except (ValueError, OSError):  # pragma: no cover - not settable here
@@ -148,8 +154,11 @@ def json_ready(doc):
             return o
         if isinstance(o, Path):
             return str(o)
-        arr = np.asarray(o) if hasattr(type(o), "__array__") else None  # noqa: layout (jax arrays)
-        if arr is not None and arr.dtype.kind in "biuf":
+        try:  # jax arrays and other array-likes of numbers
+            arr = np.asarray(o)
+        except Exception:
+            return str(o)
+        if arr.dtype.kind in "biuf":
             return walk(arr.tolist() if arr.ndim else arr.item(), where)
         return str(o)
 

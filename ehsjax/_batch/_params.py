@@ -93,6 +93,8 @@ def parse_range(text: str) -> tuple[str, float, float, int]:
         raise ValueError(f"range of {name!r} must be finite; got {lo}:{hi}")
     if cnt <= 0:
         raise ValueError(f"count of {name!r} must be positive; got {cnt}")
+    if cnt > MAX_CONFIGS:
+        raise ValueError(f"count of {name!r} is {cnt}, above the limit of {MAX_CONFIGS} configurations")
     if hi < lo or (hi == lo and cnt > 1):
         raise ValueError(f"range of {name!r} is empty or inverted: {lo}:{hi}")
     return name.strip(), lo, hi, cnt
@@ -100,24 +102,30 @@ def parse_range(text: str) -> tuple[str, float, float, int]:
 
 def grid(ranges: dict[str, tuple[float, float, int]], log: bool = False) -> dict[str, np.ndarray]:
     """Cartesian grid; `ranges[name] = (lo, hi, count)`, log-spaced with `log=True`."""
-    axes = []
+    total = 1
     for name, (lo, hi, cnt) in ranges.items():
+        if isinstance(cnt, bool) or not isinstance(cnt, int | np.integer) or cnt <= 0:
+            raise ValueError(f"count of {name!r} must be a positive integer; got {cnt!r}")
         if log and lo <= 0:
             raise ValueError(f"--log needs positive ranges; {name!r} starts at {lo}")
-        axes.append(np.geomspace(lo, hi, cnt) if log else np.linspace(lo, hi, cnt))
-    total = int(np.prod([len(a) for a in axes]))
+        total *= int(cnt)  # Python ints: no overflow; checked before anything is allocated
     if total > MAX_CONFIGS:
-        raise ValueError(f"grid of {total} configurations exceeds the limit of {MAX_CONFIGS}")
+        counts = " x ".join(str(int(c)) for _, _, c in ranges.values())
+        raise ValueError(f"grid of {counts} = {total} configurations exceeds the limit of {MAX_CONFIGS}")
+    axes = [np.geomspace(lo, hi, cnt) if log else np.linspace(lo, hi, cnt) for lo, hi, cnt in ranges.values()]
     mesh = np.meshgrid(*axes, indexing="ij")
     return {name: m.ravel() for name, m in zip(ranges, mesh, strict=True)}
 
 
 def random_samples(ranges: dict[str, tuple[float, float]], n: int, seed: int = 0, log: bool = False):
     """`n` uniform (or log-uniform) samples in the box, reproducible from `seed`."""
-    if not isinstance(n, int) or n <= 0:
+    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n <= 0:
         raise ValueError(f"number of random samples must be a positive integer; got {n!r}")
     if n > MAX_CONFIGS:
         raise ValueError(f"{n} samples exceed the limit of {MAX_CONFIGS}")
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ValueError(f"seed must be a non-negative integer; got seed={seed!r}")
+    n = int(n)
     rng = np.random.default_rng(seed)
     out = {}
     for name, (lo, hi) in ranges.items():

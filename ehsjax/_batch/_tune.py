@@ -18,6 +18,7 @@ import numpy as np
 import optax
 
 from .._certificate import margins_of
+from .._core._validate import check_integer, check_real
 from .._core._reference import paper_reference
 from .._loop._continuous import rollout
 from .._loop._options import Bounds, Options, check_horizon, metric_grid
@@ -153,12 +154,15 @@ def tune(
     """
     reference = paper_reference() if reference is None else reference
     t1 = check_horizon(t1)
-    if not isinstance(steps, int) or steps <= 0:
-        raise ValueError(f"steps must be a positive integer; got {steps!r}")
-    if not isinstance(starts, int) or starts <= 0:
-        raise ValueError(f"starts must be a positive integer; got {starts!r}")
-    if not (0 <= spread < 1):
-        raise ValueError(f"spread must be in [0, 1); got {spread!r}")
+    steps = check_integer("steps", steps, minimum=1)
+    starts = check_integer("starts", starts, minimum=1)
+    seed = check_integer("seed", seed, minimum=0)
+    spread = check_real("spread", spread, lo=0.0, hi=1.0, hi_open=True)
+    learning_rate = check_real("learning_rate", learning_rate, lo=0.0, lo_open=True)
+    if not isinstance(weights, CostWeights):
+        raise ValueError(f"weights must be an ehsjax.CostWeights; got {weights!r}")
+    for f in ("tracking", "effort", "chattering", "margin"):
+        check_real(f"weights.{f}", getattr(weights, f), lo=0.0)
     names = list(params)
     if not names:
         raise ValueError("give at least one gain to tune")
@@ -229,8 +233,20 @@ def tune(
     best_j = np.full(starts, np.inf)
     best_w = np.asarray(w0).copy()
     t_start = time.perf_counter()
+    stopped = None
     for it in range(steps + 1):
         w_prev = np.asarray(w)
+        if it > 0:
+            # An update that sends a gain to inf/NaN (too large a learning rate): every later
+            # rollout at it is meaningless, so stop here and say so (meta["stopped"]).
+            bad = ~np.all(np.isfinite(np.asarray(to_constrained(jnp.asarray(w_prev), lows))), axis=1)
+            if bad.any():
+                stopped = (f"stopped at iteration {it} of {steps}: the update of iteration {it - 1} gave non-finite "
+                           f"gains for start(s) {np.nonzero(bad)[0].tolist()} (learning_rate={learning_rate:g} is "
+                           "too large); the best finite iterate so far is kept")
+                if log is not None:
+                    log(stopped)
+                break
         w, state, j, (rms, ceiling, ok), good = step(w, state)
         j, rms, ceiling, good = map(np.asarray, (j, rms, ceiling, good))
         improved = np.isfinite(j) & (j < best_j)
@@ -264,6 +280,8 @@ def tune(
         "seed": seed,
         "wall_time_s": time.perf_counter() - t_start,
         "best_cost": float(best_j[bs]),
+        "stopped": stopped,
+        "completed_iterations": len(hist["cost"]),
         "initial_cost": float(np.asarray(hist["cost"][0])[0]),
     }
     history = {k: np.stack(v) for k, v in hist.items()}

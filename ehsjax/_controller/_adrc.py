@@ -172,6 +172,16 @@ class ADRC(AbstractController):
         y0 = plant.to_strict_feedback(plant.initial_state())[0]
         return {"z": jnp.zeros(self.order + 1).at[0].set(y0)}
 
+    def state_scale(self, plant, reference):
+        """`z_k ~ y^(k-1)`: `(g_1..g_{k-1}) x_k` from `plant.strict_feedback_scale()`;
+        the total disturbance like `b0` times the plant's input scale."""
+        sf = plant.strict_feedback_scale()
+        y0 = plant.to_strict_feedback(plant.initial_state())[0]
+        g = (plant if self.model is None else self.model).known_g(y0, sf)
+        chain = jnp.concatenate([jnp.ones(1), jnp.cumprod(g[:-1])]) * sf
+        dist = jnp.abs(self.b0_scale * jnp.prod(g)) * plant.input_scale()
+        return {"z": jnp.concatenate([chain, dist[None]])}
+
     def _b0(self, y, z, plant):
         g = (plant if self.model is None else self.model).known_g(y, z[: self.order])
         return self.b0_scale * jnp.prod(g)

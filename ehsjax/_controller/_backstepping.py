@@ -101,6 +101,12 @@ class Backstepping(AbstractController):
         n = self.order
         return {"chi": jnp.zeros(n - 1), "zeta": jnp.zeros(n)}
 
+    def state_scale(self, plant, reference):
+        """Filtered virtual controls `chi_k` like `x_{k+1}`, compensations `zeta_k` like `x_k`
+        (sizes from `plant.strict_feedback_scale()`)."""
+        sf = plant.strict_feedback_scale()
+        return {"chi": sf[1:], "zeta": sf}
+
     def _law(self, t, x, state, plant, reference):
         xs = plant.to_strict_feedback(x)
         x1d, dx1d, _ = reference(t)

@@ -7,6 +7,7 @@ import math
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 import numpy as np
 
@@ -58,6 +59,11 @@ class AbstractController(eqx.Module):
     # Whether `diagnostics` carries state estimates `xhat` (in the plant's
     # strict-feedback coordinates), with `theta_hat`, `phi_hat`, `positive_part`.
     estimates_state: ClassVar[bool] = False
+
+    def state_scale(self, plant, reference):
+        """The natural size of each internal state (a pytree shaped like `init`), in
+        its units; the loops integrate `state / state_scale`. Default: 1 everywhere."""
+        return jax.tree_util.tree_map(jnp.ones_like, self.init(plant, reference))
 
     def held_rates(self, t, x_meas, state, u_held, plant, reference):
         """Internal-state rates between samples of a sampled-data loop, where the

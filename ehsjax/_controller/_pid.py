@@ -40,6 +40,10 @@ class PID(AbstractController):
     def init(self, plant, reference):
         return {"integral": jnp.zeros(())}
 
+    def state_scale(self, plant, reference):
+        """The integral of `e` [m s]: the output's size times 10 ms."""
+        return {"integral": 0.01 * plant.strict_feedback_scale()[0]}
+
     def __call__(self, t, x, state, plant, reference):
         xs = plant.to_strict_feedback(x)
         x1d, dx1d, _ = reference(t)

@@ -208,6 +208,26 @@ class Proposed(AbstractController):
             )
         return state
 
+    def state_scale(self, plant, reference):
+        """`xhat_k`, `zeta_k` like `x_k`; `eps_hat_k` like `max(omega_k, 1) x_k`
+        (`eps_hat = phi_hat - omega xhat`); `theta_hat_k` like `theta0_k` (1 where 0);
+        `chi_k` like `x_{k+1}`; RBF weights like `sqrt(theta0_k / N_k)`; sizes from
+        `plant.strict_feedback_scale()`."""
+        sf = plant.strict_feedback_scale()
+        theta = jnp.where(self.theta0 > 0, self.theta0, 1.0)
+        out = {
+            "ndso": NDSOState(sf, jnp.maximum(self.omega, 1.0) * sf),
+            "theta": theta,
+            "chi": sf[1:],
+            "zeta": sf,
+        }
+        if self.adaptive_law == "weights":
+            out["weights"] = tuple(
+                jnp.zeros(0) if b is None else jnp.full((b.n_nodes,), jnp.sqrt(theta[k] / b.n_nodes))
+                for k, b in enumerate(self.bases)
+            )
+        return out
+
     def _phi_sq(self, v):
         return jnp.stack(
             [jnp.zeros(()) if b is None else b.phi_sq(v) for b in self.bases]

@@ -8,9 +8,19 @@ from pathlib import Path
 
 import equinox as eqx
 import jax.numpy as jnp
+import numpy as np
 from jaxtyping import Array, Float
 
-from ._validate import check_finite, check_positive
+from ._validate import check_finite, check_positive, concrete
+
+# Highest reference frequency `check_reference` accepts by default [Hz]. The EHS's
+# hydraulic natural frequency `sqrt(beta/m (A1^2/V1 + A2^2/V2)) / (2 pi)` is 152 Hz at
+# mid-stroke on the paper preset (its minimum; 155 Hz at either end); a reference faster than
+# about a third of it asks the cylinder for motion its own oil-spring resonance shapes
+# more than any controller does, and the paper's reference is 0.5 Hz. 50 Hz keeps every
+# reference a position servo of this size is used for (well under 10 Hz) and refuses
+# typos such as `frequency_hz: 500` (meant as rad/s or as a period).
+MAX_REFERENCE_HZ = 50.0
 
 
 class SineSumReference(eqx.Module):
@@ -58,6 +68,18 @@ class SineSumReference(eqx.Module):
         dx = jnp.sum(self.amplitude * w * c)
         ddx = -jnp.sum(self.amplitude * w * w * s)
         return x, dx, ddx
+
+    def bounds(self) -> tuple[float, float]:
+        """`(min, max)` of `x1d` over all time: exact for one sine (and constant terms);
+        for several sines the conservative `offset +- sum |a_i|` (it is reached when the
+        frequencies are incommensurate, and never exceeded)."""
+        off, amp, freq, ph = (concrete(v) for v in (self.offset, self.amplitude, self.frequency_hz, self.phase))
+        if off is None or amp is None or freq is None or ph is None:
+            raise ValueError("reference bounds need concrete values (not traced ones)")
+        still = freq == 0
+        centre = float(off) + float(np.sum(amp[still] * np.sin(ph[still])))
+        radius = float(np.sum(np.abs(amp[~still])))
+        return centre - radius, centre + radius
 
     def to_dict(self) -> dict:
         return {
@@ -110,11 +132,44 @@ class SineSumReference(eqx.Module):
 
     @classmethod
     def from_json(cls, path: str | Path) -> SineSumReference:
+        """Read a reference file (see `from_dict`); every error names the file."""
+        p = Path(path)
+        if not p.is_file():
+            raise ValueError(f"reference file {str(path)!r} does not exist" + (" (it is a folder)" if p.is_dir() else ""))
         try:
-            d = json.loads(Path(path).read_text())
+            d = json.loads(p.read_bytes().decode("utf-8"))
+        except UnicodeDecodeError:
+            raise ValueError(f"reference file {str(path)!r} is not a text (UTF-8 JSON) file") from None
         except json.JSONDecodeError as e:
-            raise ValueError(f"reference file {path} is not valid JSON: {e}") from None
-        return cls.from_dict(d)
+            raise ValueError(f"reference file {str(path)!r} is not valid JSON: {e}") from None
+        try:
+            return cls.from_dict(d)
+        except ValueError as e:
+            raise ValueError(f"reference file {str(path)!r}: {e}") from None
+
+
+def check_reference(reference: SineSumReference, stroke: tuple[float, float], *,
+                    max_frequency_hz: float = MAX_REFERENCE_HZ) -> None:
+    """Refuse, before anything runs, a reference that leaves the output's range `stroke`
+    (`(0, L)` for the EHS: a piston cannot follow it and the run stops at once) or has a
+    frequency above `max_frequency_hz` (default `MAX_REFERENCE_HZ`, justified beside it).
+    The range is taken as numbers so that this floor needs no plant."""
+    lo, hi = (float(v) for v in stroke)
+    if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+        raise ValueError(f"stroke must be a finite interval (lo, hi) with lo < hi; got {stroke!r}")
+    rmin, rmax = reference.bounds()
+    if rmin < lo or rmax > hi:
+        raise ValueError(
+            f"the reference spans [{rmin:.6g}, {rmax:.6g}] m (offset {float(reference.offset):.6g} m, amplitudes "
+            f"{np.asarray(reference.amplitude).tolist()}), outside the stroke [{lo:.6g}, {hi:.6g}] m; the piston "
+            "cannot follow it: change the reference's offset/amplitudes (or the plant's stroke L)"
+        )
+    freq = np.asarray(concrete(reference.frequency_hz))
+    if freq.size and float(freq.max()) > max_frequency_hz:
+        raise ValueError(
+            f"reference frequency_hz {float(freq.max()):g} Hz is above the {max_frequency_hz:g} Hz limit "
+            "(about a third of the EHS's hydraulic natural frequency); frequencies are in Hz, not rad/s"
+        )
 
 
 def paper_reference() -> SineSumReference:

@@ -59,6 +59,25 @@ class AbstractPlant(eqx.Module):
     def g_bounds(self) -> Float[Array, " n_minus_1"]:
         """Upper bounds of `g_1..g_{n-1}` over the operating range (for (72))."""
 
+    def state_scale(self) -> Float[Array, " p"]:
+        """The natural size of each physical state, in its units (shaped like
+        `initial_state()`): the loops integrate `x / state_scale`, so one tolerance
+        means the same for every state. Default: 1 for every state."""
+        import jax.numpy as jnp
+
+        return jnp.ones_like(self.initial_state())
+
+    def strict_feedback_scale(self) -> Float[Array, " n"]:
+        """The natural size of each coordinate `x_k` of (1) (controllers size their
+        own states from it). Default: 1 for every coordinate."""
+        import jax.numpy as jnp
+
+        return jnp.ones(self.order)
+
+    def input_scale(self):
+        """The natural size of the input `u`, in its units. Default 1."""
+        return 1.0
+
     def diverged(self, x: Float[Array, " p"]) -> Bool[Array, ""]:
         """True where the physical state left the region the model is valid in."""
         import jax.numpy as jnp

@@ -8,8 +8,14 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._core._math import signed_sqrt
-from .._core._validate import check_finite, check_positive
+from .._core._validate import check_finite, check_positive, concrete
 from ._base import AbstractPlant
+
+# Plausibility bounds of `EHS.check_physics`: a stroke of a few millimetres at least (the
+# smallest hydraulic cylinders have strokes of about 10 mm; 1e-3 m refuses lengths typed
+# in the wrong unit, e.g. 1e-12), and the overshoot `diverged` lets the piston make.
+MIN_STROKE = 1e-3
+DIVERGENCE_MARGIN = 0.1
 
 # The paper's symbol names, in the order of Section 5, with units.
 EHS_PARAMETERS: dict[str, str] = {
@@ -103,6 +109,37 @@ class EHS(AbstractPlant):
             check_positive(f"EHS parameter {name}", getattr(self, name))
         for name in ("b1", "b2", "b3", "Pt", "Ct"):
             check_positive(f"EHS parameter {name}", getattr(self, name), allow_zero=True)
+        self.check_physics()
+
+    def check_physics(self) -> None:
+        """Physical plausibility of concrete parameter values (skipped under tracing):
+        supply above tank pressure, a stroke of at least `MIN_STROKE`, chamber volumes
+        positive wherever `diverged` lets the piston go (`[-0.1 L, 1.1 L]`), and the
+        initial position inside the stroke `[0, L]`."""
+        vals = {k: concrete(getattr(self, k)) for k in ("Ps", "Pt", "L", "A1", "A2", "V10", "V20", "x0")}
+        if any(v is None for v in vals.values()):
+            return
+        v = {k: float(x) for k, x in vals.items()}
+        if not v["Ps"] > v["Pt"]:
+            raise ValueError(
+                f"EHS supply pressure Ps = {v['Ps']:g} Pa must exceed the tank pressure Pt = {v['Pt']:g} Pa "
+                "(with Ps <= Pt no oil flows into the cylinder)"
+            )
+        if v["L"] < MIN_STROKE:
+            raise ValueError(f"EHS parameter L (stroke) = {v['L']:g} m is below {MIN_STROKE:g} m; is it in m?")
+        margin = DIVERGENCE_MARGIN * v["L"]
+        v1 = v["V10"] - v["A1"] * margin  # bore side at x = -0.1 L
+        v2 = v["V20"] - v["A2"] * margin  # rod side at x = 1.1 L
+        if v1 <= 0 or v2 <= 0:
+            side, name, area, law = (("bore", "V10", "A1", "V10 + A1 x") if v1 <= 0 else
+                                     ("rod", "V20", "A2", "V20 + A2 (L - x)"))
+            raise ValueError(
+                f"EHS {side}-side volume {law} turns non-positive within the stroke range the model "
+                f"allows ([-0.1 L, 1.1 L], L = {v['L']:g} m): {name} = {v[name]:g} m^3 must exceed "
+                f"{area} * 0.1 L = {v[area] * margin:g} m^3"
+            )
+        if not (0.0 <= v["x0"] <= v["L"]):
+            raise ValueError(f"EHS initial position x0 = {v['x0']:g} m must be inside the stroke [0, L = {v['L']:g}] m")
 
     # ---- AbstractPlant -------------------------------------------------------------
     @property
@@ -173,6 +210,19 @@ class EHS(AbstractPlant):
         )
         return f, g, d
 
+    def state_scale(self):
+        """`(L, 1 m/s, Ps, Ps)`: stroke [m], a velocity [m/s], supply pressure [Pa] twice."""
+        one = jnp.ones_like(self.L)
+        return jnp.stack([self.L, one, self.Ps, self.Ps])
+
+    def strict_feedback_scale(self):
+        """`(L, 1 m/s, (Ps - Pt) A1)`: stroke [m], a velocity [m/s], the largest load force [N]."""
+        return jnp.stack([self.L, jnp.ones_like(self.L), (self.Ps - self.Pt) * self.A1])
+
+    def input_scale(self):
+        """10 V: the servo valve's rated command."""
+        return 10.0
+
     def known_g(self, y, xhat):
         one = jnp.ones_like(y)
         return jnp.stack([one, one / self.m, self.g3_nominal(y)])
@@ -185,7 +235,7 @@ class EHS(AbstractPlant):
         end (the model has no end stops, and the volumes would eventually turn
         negative). No velocity bound: the paper's BSC itself reaches 20 m/s in its
         first 12 ms."""
-        margin = 0.1 * self.L
+        margin = DIVERGENCE_MARGIN * self.L
         out_of_stroke = (x[0] < -margin) | (x[0] > self.L + margin)
         return ~jnp.all(jnp.isfinite(x)) | out_of_stroke
 

@@ -86,6 +86,11 @@ class EHSValve(AbstractPlant):
             check_finite(f"EHSValve parameter {name}", getattr(self, name))
         for name in ("tau_v", "k_v"):
             check_positive(f"EHSValve parameter {name}", getattr(self, name))
+        if not isinstance(self.hydraulics, EHS):
+            raise ValueError(f"EHSValve hydraulics must be an ehsjax.EHS; got {type(self.hydraulics).__name__}")
+        # Ps > Pt, the stroke, positive volumes, x0 in the stroke: also for an EHS whose
+        # values were set after its construction (e.g. by `equinox.tree_at`).
+        self.hydraulics.check_physics()
 
     def __getattr__(self, name):
         # The hydraulic parameters read as the plant's own (`plant.m`, `plant.Ps`, ...).
@@ -111,6 +116,18 @@ class EHSValve(AbstractPlant):
 
     def to_strict_feedback(self, x):
         return jnp.concatenate([self.hydraulics.to_strict_feedback(x[:4]), x[4:5]])
+
+    def state_scale(self):
+        """The hydraulics' `(L, 1 m/s, Ps, Ps)` and the spool stroke at 10 V, `10 k_v` [um]."""
+        return jnp.concatenate([self.hydraulics.state_scale(), (10.0 * self.k_v)[None]])
+
+    def strict_feedback_scale(self):
+        """The hydraulics' `(L, 1 m/s, (Ps - Pt) A1)` and the spool stroke `10 k_v` [um]."""
+        return jnp.concatenate([self.hydraulics.strict_feedback_scale(), (10.0 * self.k_v)[None]])
+
+    def input_scale(self):
+        """10 V: the servo valve's rated command."""
+        return 10.0
 
     def flow_gain(self, pos, P1, P2, xv_sign):
         """`g3` of the order-4 chain: `beta (kt/k_v) (A1 R1/V1 + A2 R2/V2)`."""

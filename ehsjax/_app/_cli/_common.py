@@ -1,15 +1,38 @@
-"""Options shared by the commands: plant, controller, gains, reference, solver, and how results are described."""
+"""Options shared by the commands: plant, controller, gains, reference, solver, and how results are described;
+the checks every command runs before it computes (inputs, memory, expected time)."""
 
 from __future__ import annotations
 
-from ..._core._reference import SineSumReference, paper_reference
+import math
+
+import jax
+import numpy as np
+
+from ..._core._reference import check_reference, paper_reference
+from ..._core._validate import check_integer
 from ..._designs import CONTROLLER_PLANT, CONTROLLERS, PLANT_MODELS, make_controller, make_plant
-from ..._loop._options import DEFAULT_OPTIONS, DEFAULT_SOLVER, Options, Solver
+from ..._loop._options import DEFAULT_OPTIONS, DEFAULT_SOLVER, Options, Solver, check_horizon
 from ..._plant import PRESETS
-from .._inputs import load_gains, load_plant_overrides
+from .._inputs import load_gains, load_plant_overrides, load_reference
 from .._io import CLIError
 
-__all__ = ["CLIError", "add_common", "add_solver", "fmt", "how", "options_from", "setup", "solver_from"]
+__all__ = ["CLIError", "add_common", "add_solver", "add_yes", "check_count", "check_memory", "check_run_time",
+           "check_seed", "fmt", "how", "options_from", "setup", "solver_from"]
+
+# The most memory a command may plan to hold in saved arrays (metric grid, saved
+# trajectory, the signals of one batched chunk) before it refuses to start.
+MAX_SAVED_BYTES = 2 * 2**30
+
+# Measured cost of a batched run: wall seconds per configuration per simulated second
+# (after compile), from `ehsjax.sweep` of 8 configurations (one chunk, +-10% around the
+# defaults of kappa1 / Kp) on the paper preset at the default solver, on this project's
+# 2-core CPU machine (2 shared cores, JAX 0.10.2); see the report of issue "nothing lost,
+# nothing half-done". For controllers not measured the largest measured value is used.
+COST_S_PER_CONFIG_SECOND = {"pid": 0.31, "proposed-revised": 1.2}
+# Compile time of the first chunk [s] (same measurement), added once.
+COMPILE_S = {"pid": 10.0, "proposed-revised": 25.0}
+# A batched run expected to take longer than this needs `--yes`.
+MAX_RUN_S_WITHOUT_YES = 600.0
 
 
 def add_common(p, *, controllers=True, default_controller="proposed"):
@@ -46,16 +69,156 @@ def options_from(args, base: Options = DEFAULT_OPTIONS) -> Options:
     return Options(solver_from(args), base.bounds, base.metric_dt, base.steady_start, base.transient_end)
 
 
+def add_yes(p):
+    p.add_argument("--yes", action="store_true",
+                   help=f"run even when the expected time is above {MAX_RUN_S_WITHOUT_YES / 60:g} minutes")
+
+
+def build_plant(model: str, preset: str, plant_file: str | None):
+    """The plant of `model`/`preset` with the overrides of `plant_file`; errors name the file."""
+    if model not in PLANT_MODELS:
+        raise CLIError(f"unknown --plant-model {model!r}; known: {sorted(PLANT_MODELS)}")
+    if preset not in PRESETS:
+        raise CLIError(f"unknown --preset {preset!r}; known presets: {sorted(PRESETS)}")
+    overrides = load_plant_overrides(plant_file) if plant_file else {}
+    try:
+        return make_plant(model, preset, **overrides)
+    except ValueError as e:
+        raise CLIError(f"plant file {plant_file!r}: {e}" if plant_file else str(e)) from None
+
+
+def with_gains_named(controller, gains: dict, source: str):
+    """`controller.with_gains(gains)`, and when that fails, an error that names the
+    culprit gain and its value (found by applying the gains one at a time)."""
+    try:
+        return controller.with_gains(gains)
+    except ValueError as e:
+        for k, v in gains.items():
+            if k not in controller.gain_names():
+                continue
+            try:
+                controller.with_gains({k: v})
+            except ValueError as e1:
+                raise CLIError(f"gain {k} = {v!r} in {source!r} is refused by {controller.display_name()!r}: {e1}"
+                               ) from None
+        raise CLIError(f"gains in {source!r} for {controller.display_name()!r}: {e}") from None
+
+
+def check_reference_fits(plant, reference, source: str | None = None):
+    """The reference inside the plant's stroke `[0, L]` and below the frequency limit."""
+    try:
+        check_reference(reference, (0.0, float(plant.L)))
+    except ValueError as e:
+        raise CLIError(f"reference file {source!r}: {e}" if source else str(e)) from None
+
+
 def setup(args):
     """Plant, controller, reference from the common options (validated, nothing compiled)."""
-    overrides = load_plant_overrides(args.plant) if args.plant else {}
     name = getattr(args, "controller", None)
+    if name is not None and name not in CONTROLLERS:
+        raise CLIError(f"unknown --controller {name!r}; known: {list(CONTROLLERS)}")
     model = args.plant_model or (CONTROLLER_PLANT[name] if name in CONTROLLER_PLANT else "ehs")
-    plant = make_plant(model, args.preset, **overrides)
+    plant = build_plant(model, args.preset, args.plant)
     gains = load_gains(args.gains) if args.gains else None
-    controller = make_controller(name, plant, gains) if name is not None else None
-    ref = SineSumReference.from_json(args.reference) if args.reference else paper_reference()
+    controller = make_controller(name, plant) if name is not None else None
+    if controller is not None and gains:
+        controller = with_gains_named(controller, gains, args.gains)
+    ref = load_reference(args.reference) if args.reference else paper_reference()
+    check_reference_fits(plant, ref, args.reference)
     return plant, controller, ref
+
+
+# ---- numbers in range ------------------------------------------------------------------
+def check_seed(seed, flag: str = "--seed") -> int:
+    try:
+        return check_integer(flag, seed, minimum=0)
+    except ValueError as e:
+        raise CLIError(f"{e} (a seed is a non-negative integer)") from None
+
+
+def check_count(value, flag: str, minimum: int = 1) -> int:
+    try:
+        return check_integer(flag, value, minimum=minimum)
+    except ValueError as e:
+        raise CLIError(str(e)) from None
+
+
+def check_t1(t1, flag: str = "--t1") -> float:
+    try:
+        return check_horizon(t1)
+    except ValueError as e:
+        raise CLIError(f"{flag}: {e}") from None
+
+
+def _size(n_bytes: float) -> str:
+    for unit, k in (("TiB", 2**40), ("GiB", 2**30), ("MiB", 2**20)):
+        if n_bytes >= k:
+            return f"{n_bytes / k:.3g} {unit}"
+    return f"{n_bytes / 1024:.3g} KiB"
+
+
+def state_size(plant, controller, reference) -> int:
+    """Numbers in the closed loop's state (plant + controller), without compiling."""
+    cs = controller.init(plant, reference)
+    return int(np.size(plant.initial_state())) + sum(int(np.size(a)) for a in jax.tree_util.tree_leaves(cs))
+
+
+def check_memory(t1: float, options: Options, *, save_dt: float | None = None, n_state: int = 0, batch: int = 1,
+                 what: str = "--t1", fix: str = "shorten --t1"):
+    """Refuse, before any array is allocated, a run whose saved arrays would exceed
+    `MAX_SAVED_BYTES`: the metric grid (`t1/metric_dt` samples of `(t, e, u)`, kept on
+    the device and copied to the host: 48 bytes each, per member of a batch of
+    `batch`) and, for a saved trajectory, `t1/save_dt` rows of the state, the
+    diagnostics and the true model terms (about `3 n_state + 16` numbers of 8 bytes)."""
+    n_metric = t1 / options.metric_dt + 1
+    need = n_metric * 48 * batch
+    parts = [f"{n_metric:.3g} metric samples (every {options.metric_dt:g} s)" + (f" x {batch}" if batch > 1 else "")]
+    if save_dt is not None:
+        n_save = t1 / save_dt + 1
+        need += n_save * 8 * (3 * n_state + 16)
+        parts.append(f"{n_save:.3g} trajectory rows (every {save_dt:g} s)")
+    if need > MAX_SAVED_BYTES:
+        most = t1 * MAX_SAVED_BYTES / need
+        raise CLIError(
+            f"{what} {t1:g} s would need about {_size(need)} of saved arrays ({', '.join(parts)}); the limit is "
+            f"{_size(MAX_SAVED_BYTES)}: {fix}" + (f" (at most about {most:.3g} s here)" if "t1" in fix else "")
+        )
+    return need
+
+
+def expected_run_time(controller_name: str, n_configs: int, t1: float) -> tuple[float, str]:
+    """`(seconds, how)`: the expected wall time of `n_configs` runs of horizon `t1`."""
+    key = controller_name if controller_name in COST_S_PER_CONFIG_SECOND else max(
+        COST_S_PER_CONFIG_SECOND, key=COST_S_PER_CONFIG_SECOND.get)
+    c = COST_S_PER_CONFIG_SECOND[key]
+    secs = n_configs * t1 * c + COMPILE_S[key]
+    how = (f"{n_configs} configurations x {t1:g} s x {c:g} s per configuration per simulated second (measured for "
+           f"{key} on 2 CPU cores) + about {COMPILE_S[key]:g} s compile")
+    return secs, how
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 2 * 3600:
+        return f"{s / 60:.0f} min"
+    if s < 3 * 86400:
+        return f"{s / 3600:.1f} h"
+    return f"{s / 86400:.1f} days"
+
+
+def check_run_time(args, controller_name: str, n_configs: int, t1: float, command: str) -> float:
+    """Print the expected time of a batched run before it starts; refuse one expected to
+    take longer than `MAX_RUN_S_WITHOUT_YES` unless `--yes` was given."""
+    secs, how_ = expected_run_time(controller_name, n_configs, t1)
+    if secs > MAX_RUN_S_WITHOUT_YES and not getattr(args, "yes", False):
+        raise CLIError(
+            f"this run is expected to take about {_duration(secs)} ({how_}), above the "
+            f"{MAX_RUN_S_WITHOUT_YES / 60:g}-minute limit of a run without --yes: pass --yes to run it anyway, "
+            "or use fewer configurations or a shorter --t1"
+        )
+    print(f"ehsjax {command}: expected time about {_duration(secs)} ({how_}; an accelerator is usually faster)")
+    return secs
 
 
 def fmt(v):
