@@ -288,10 +288,15 @@ def monte_carlo(plant, c, cfg, options) -> dict:
 
 
 def tune_one(plant, c, params, cfg) -> tuple:
+    lines = []
+
+    def log(s):
+        lines.append(s)
+        print(f"[tune {c.display_name()}] {s}", file=sys.stderr, flush=True)
+
     t0 = time.perf_counter()
     res = ej.tune(plant, c, params, None, cfg["tune_t1"], steps=cfg["tune_steps"], starts=1,
-                  learning_rate=cfg["tune_lr"], weights=ej.CostWeights(),
-                  log=lambda s: print(f"[tune {c.display_name()}] {s}", file=sys.stderr, flush=True))
+                  learning_rate=cfg["tune_lr"], weights=ej.CostWeights(), log=log)
     wall = time.perf_counter() - t0
     h = res.history
     rec = {"params": list(params), "initial": dict(zip(res.names, map(float, res.initial[0]), strict=True)),
@@ -300,6 +305,9 @@ def tune_one(plant, c, params, cfg) -> tuple:
            "history_cost": [float(v) for v in h["cost"][:, 0]],
            "history_rms_error_steady_m": [float(v) for v in h["rms_error_steady"][:, 0]],
            "rejected_steps": int(np.sum(h["rejected"][:, 0])),
+           "best_iteration": int(np.argmin(np.where(np.isfinite(h["cost"][:, 0]), h["cost"][:, 0], np.inf))),
+           "history_params": [[float(v) for v in row] for row in h["params"][:, 0]],
+           "log": lines,
            "meta": res.meta}
     return c.with_gains(res.best_gains), rec
 
@@ -316,8 +324,7 @@ def main(argv=None):
     plant = ej.ehs_preset(args.preset)
     out = {
         "benchmark": "adrc_comparison", "mode": "quick" if args.quick else "full",
-        "command": "python benchmarks/adrc_comparison.py" + (" --quick" if args.quick else "")
-                   + (f" --preset {args.preset}" if args.preset != "paper" else "") + (" --no-pid" if args.no_pid else ""),
+        "command": " ".join(["python benchmarks/adrc_comparison.py", *(sys.argv[1:] if argv is None else argv)]),
         "settings": {**cfg, "preset": args.preset, "preset_note": ej.PRESET_NOTES.get(args.preset),
                      "reference": ej.paper_reference().to_dict(), "options": options.describe(cfg["t1"]),
                      "tune_weights": {k: getattr(ej.CostWeights(), k)

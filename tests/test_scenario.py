@@ -187,8 +187,10 @@ def test_bad_inputs_raise_before_running(loop, monkeypatch, kwargs, word):
 # ---- falsification -------------------------------------------------------------------
 def test_falsifier_finds_a_margin_no_better_than_random(loop):
     plant, c = loop
-    cert = ehsjax.scenario_certificate(plant, c, SPEC, n_samples=6, epsilon=0.2, beta=0.2, seed=0, t1=T1)
-    f = ehsjax.falsify(plant, c, SPEC, init=cert, starts=2, steps=2, t1=T1, seed=0)
+    cert = ehsjax.scenario_certificate(plant, c, SPEC, n_samples=4, epsilon=0.2, beta=0.2, seed=0, t1=T1)
+    # Two Adam steps of half the box's width each reach the worst corner of this box
+    # (m, b1, Ct, Fext at their highs, beta and kt at their lows: measured).
+    f = ehsjax.falsify(plant, c, SPEC, init=cert, starts=2, steps=2, learning_rate=0.5, t1=T1, seed=0)
     cmp = f.comparison
     assert cmp["random_rollouts"] == cmp["gradient_rollouts"] == 6
     assert cmp["gradient_worst_margin"] <= cmp["random_worst_margin"]
@@ -238,14 +240,14 @@ def test_tune_robust_runs_and_certifies_on_fresh_plants(loop):
 # ---- the command line ----------------------------------------------------------------
 def test_cli_scenario_writes_strict_json(tmp_path, capsys):
     out = tmp_path / "cert.json"
-    argv = ["certify", "--scenario", "--controller", "pid", "--samples", "3", "--t1", str(T1), "--e-max", "4e-3",
+    argv = ["certify", "--scenario", "--controller", "pid", "--samples", "4", "--t1", str(T1), "--e-max", "4e-3",
             "--u-max", "150", "--epsilon", "0.2", "--beta", "0.2", "--seed", "1", "--json", str(out)]
     assert main(argv) == 0
     doc = _strict_loads(out.read_text())
     for key in ("n_samples", "n_violations", "epsilon", "beta", "statement", "worst", "samples", "how", "box",
                 "seed", "preset"):
         assert key in doc, key
-    assert doc["n_samples"] == 3 and len(doc["samples"]) == 3
+    assert doc["n_samples"] == 4 and len(doc["samples"]) == 4
     assert doc["how"]["solver"]["rtol"] == ehsjax.DEFAULT_SOLVER.rtol and doc["how"]["t1"] == T1
     assert set(doc["worst"]) >= {"params", "margins"}
     assert "violat" in capsys.readouterr().out

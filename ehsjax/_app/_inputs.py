@@ -73,3 +73,22 @@ def load_reference(path: str | Path) -> SineSumReference:
         return SineSumReference.from_dict(d)
     except ValueError as e:
         raise CLIError(f"reference file {str(path)!r}: {e}") from None
+
+
+def apply_gains(controller, gains: dict, source: str | None):
+    """`controller.with_gains(gains)`; when that fails, an error that names the culprit
+    gain, its value and the file (found by applying the gains one at a time)."""
+    where = f" in {source!r}" if source else ""
+    try:
+        return controller.with_gains(gains)
+    except ValueError as e:
+        known = controller.gain_names()
+        for k, v in gains.items():
+            if k not in known:
+                continue
+            try:
+                controller.with_gains({k: v})
+            except ValueError as e1:
+                raise CLIError(f"gain {k} = {v!r}{where} is refused by controller {controller.display_name()!r}: {e1}"
+                               ) from None
+        raise CLIError(f"gains{where} for controller {controller.display_name()!r}: {e}") from None

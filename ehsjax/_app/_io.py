@@ -167,7 +167,7 @@ def json_ready(doc):
 
 def _note(bad: list[str]) -> str:
     shown = ", ".join(bad[:20]) + (f" and {len(bad) - 20} more" if len(bad) > 20 else "")
-    return f"{len(bad)} non-finite value(s) (NaN or infinity) written as null: {shown}"
+    return f"{len(bad)} non-finite value(s) (not a number or infinite) written as null: {shown}"
 
 
 def write_json(path: str | Path, doc) -> None:

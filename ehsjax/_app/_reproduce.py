@@ -7,31 +7,42 @@ from pathlib import Path
 
 import numpy as np
 
-from .._core._reference import paper_reference
+from .._core._reference import check_reference, paper_reference
 from .._core._results import RESULT_CODES
 from .._designs import CONTROLLER_NOTES, PAPER_REPORTED, make_controller
 from .._loop._analysis import estimation_errors, true_terms_along
 from .._loop._continuous import simulate
-from .._loop._options import DEFAULT_OPTIONS
+from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon
 from .._plant import PRESET_NOTES, ehs_preset
-from ._io import write_figure, write_json
+from ._inputs import apply_gains
+from ._io import check_output_folder, write_figure, write_json
 
 DEFAULT_T1 = 6.0
+REPRODUCE_CONTROLLERS = ("pid", "bsc", "proposed", "proposed-limited", "proposed-revised", "adrc")
+"""The controllers `run_reproduce` compares by default."""
+SAVE_DT = 1e-3  # spacing of the saved trajectories the figures are drawn from [s]
 
 
-def _controllers(names, plant, gains):
-    """The named controllers with the user's gains, all validated before anything runs."""
+def _controllers(names, plant, gains, source=None):
+    """The named controllers with the user's gains, all validated before anything runs:
+    each gain goes to the controllers that know its name; a name none of them knows, or
+    a value a controller refuses, raises (naming the gain, its value and the file)."""
     out = {}
     for name in names:
-        c = make_controller(name, plant)
-        if gains:
+        if name not in CONTROLLER_NOTES:
+            raise ValueError(f"unknown controller {name!r}; known: {list(CONTROLLER_NOTES)}")
+        out[name] = make_controller(name, plant)
+    if gains:
+        unknown = [k for k in gains if not any(k in c.gain_names() for c in out.values())]
+        if unknown:
+            where = f" in {source!r}" if source else ""
+            known = sorted({k for c in out.values() for k in c.gain_names()})
+            raise ValueError(f"unknown gain name(s) {unknown}{where}: none of the controllers {list(out)} has them; "
+                             f"known: {known}")
+        for name, c in out.items():
             mine = {k: v for k, v in gains.items() if k in c.gain_names()}
-            if name.startswith("proposed"):
-                unknown = [k for k in gains if k not in c.gain_names()]
-                if unknown:
-                    raise ValueError(f"unknown gain name(s) {unknown} for controller {name!r}")
-            c = c.with_gains(mine) if mine else c
-        out[name] = c
+            if mine:
+                out[name] = apply_gains(c, mine, source)
     return out
 
 
@@ -59,24 +70,43 @@ def _controller_record(plant, c, s) -> dict:
     return m
 
 
-def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1, gains: dict | None = None,
-                  plant_overrides: dict | None = None, reference=None, options=DEFAULT_OPTIONS, figures: bool = True,
-                  controllers=("pid", "bsc", "proposed", "proposed-limited", "proposed-revised", "adrc"),
-                  log=print) -> dict:
-    """Run the comparison of Section 5, write `metrics.json` and figures into `out`.
-
-    `gains` (a gains file's contents) apply to the proposed controllers (both
-    variants); names the PID or BSC know are applied to them too.
-    """
-    out = Path(out)
+def prepare_reproduce(out, preset="paper", t1=DEFAULT_T1, gains=None, plant_overrides=None, reference=None,
+                      options=DEFAULT_OPTIONS, controllers=REPRODUCE_CONTROLLERS, gains_source=None):
+    """Every check of `run_reproduce`, before anything runs and before `out` is created:
+    `(out, t1, plant, reference, controllers by name)`. Nothing is compiled or written."""
+    out = check_output_folder(out, "output folder")
+    t1 = check_horizon(t1)
+    if not isinstance(options, Options):
+        raise ValueError(f"options must be an ehsjax.Options; got {options!r}")
+    options.check(t1)
     plant = ehs_preset(preset, **(plant_overrides or {}))
     reference = paper_reference() if reference is None else reference
-    ctrls = _controllers(controllers, plant, gains)
-    out.mkdir(parents=True, exist_ok=True)
+    check_reference(reference, (0.0, float(plant.L)))
+    ctrls = _controllers(controllers, plant, gains, gains_source)
+    if not ctrls:
+        raise ValueError("give at least one controller")
+    for c in ctrls.values():
+        c.init(plant, reference)  # order and structure checks, before compiling
+    return out, t1, plant, reference, ctrls
+
+
+def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1, gains: dict | None = None,
+                  plant_overrides: dict | None = None, reference=None, options=DEFAULT_OPTIONS, figures: bool = True,
+                  controllers=REPRODUCE_CONTROLLERS, log=print, gains_source: str | None = None) -> dict:
+    """Run the comparison of Section 5, write `metrics.json` and figures into `out`.
+
+    `gains` (a gains file's contents, read from `gains_source`) apply to every
+    controller that knows the name (a name no controller knows raises). `out` is a
+    folder: an existing file or a missing parent is refused, and it is created only
+    once every input is validated; every file in it is written atomically.
+    """
+    out, t1, plant, reference, ctrls = prepare_reproduce(out, preset, t1, gains, plant_overrides, reference, options,
+                                                         controllers, gains_source)
+    out.mkdir(parents=False, exist_ok=True)
     sims, timings = {}, {}
     for name, c in ctrls.items():
         t0 = time.perf_counter()
-        s = simulate(plant, c, reference, t1, options=options)
+        s = simulate(plant, c, reference, t1, options=options, save_dt=min(SAVE_DT, t1))
         timings[name] = time.perf_counter() - t0
         s.extra = true_terms_along(plant, c, s)
         sims[name] = s
@@ -115,7 +145,8 @@ def _figures(out: Path, sims: dict, estimates: dict, preset: str):
         "fig5_control.png": _plot.fig_control(sims, preset),
     }
     prop = {k: s for k, s in sims.items() if estimates[k]}
-    # The NN/observer figures for the variant that ran to the end (else the literal one).
+    # The observer/network figures (Figs. 6-9) for every design with an NDSO, the literal one included:
+    # its figures end with an x where the run stopped.
     for name, s in prop.items():
         tag = name.replace("-", "_")
         figs[f"fig6_estimates_{tag}.png"] = _plot.fig_estimates(s, name, preset)

@@ -140,6 +140,9 @@ def _initial_points(init, box, names, starts, seed):
         x0 = np.stack([draws[n] for n in names], axis=1)
         how = f"{starts} uniform random points in the box (seed {seed})"
     elif isinstance(init, ScenarioCertificate):
+        missing = [n for n in names if n not in init.params]
+        if missing:
+            raise ValueError(f"the certificate given as init did not draw {missing}; it drew {list(init.params)}")
         idx = init.worst_indices(starts)
         x0 = np.stack([init.params[n][idx] for n in names], axis=1)
         how = f"the {len(idx)} worst samples of a scenario certificate (indices {idx.tolist()})"

@@ -74,10 +74,13 @@ def validate_values(plant, controller, spec, columns):
         if not np.all(np.isfinite(col)):
             raise ValueError(f"sweep parameter {name!r} has non-finite values: {col[~np.isfinite(col)][:5].tolist()}")
         for v in (float(col.min()), float(col.max())):
-            if owner == "plant":
-                plant.replace(**{name: v})
-            else:
-                controller.with_gains({name: v})
+            try:
+                if owner == "plant":
+                    plant.replace(**{name: v})
+                else:
+                    controller.with_gains({name: v})
+            except ValueError as e:
+                raise ValueError(f"sweep parameter {name} = {v:g} is refused: {e}") from None
 
 
 def parse_range(text: str) -> tuple[str, float, float, int]:

@@ -237,13 +237,18 @@ def tune(
     for it in range(steps + 1):
         w_prev = np.asarray(w)
         if it > 0:
-            # An update that sends a gain to inf/NaN (too large a learning rate): every later
-            # rollout at it is meaningless, so stop here and say so (meta["stopped"]).
-            bad = ~np.all(np.isfinite(np.asarray(to_constrained(jnp.asarray(w_prev), lows))), axis=1)
+            # An update that sends a gain to inf/NaN, or onto its constraint's bound (exp(w)
+            # underflows to 0), is too large a learning rate: every later rollout at it is
+            # meaningless, so stop here and say so (meta["stopped"]).
+            x = np.asarray(to_constrained(jnp.asarray(w_prev), lows))
+            bad = ~np.all(np.isfinite(x) & (x > lows), axis=1)
             if bad.any():
+                k = int(np.nonzero(bad)[0][0])
+                vals = ", ".join(f"{n} = {v:g}" for n, v in zip(names, x[k], strict=True))
                 stopped = (f"stopped at iteration {it} of {steps}: the update of iteration {it - 1} gave non-finite "
-                           f"gains for start(s) {np.nonzero(bad)[0].tolist()} (learning_rate={learning_rate:g} is "
-                           "too large); the best finite iterate so far is kept")
+                           f"gains (or gains on their constraint bound) for start(s) {np.nonzero(bad)[0].tolist()} "
+                           f"({vals}); learning_rate={learning_rate:g} is too large. The best finite iterate so far "
+                           "is kept")
                 if log is not None:
                     log(stopped)
                 break

@@ -12,11 +12,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from .._core._metrics import compute_metrics
 from .._core._reference import paper_reference
-from .._core._results import RESULT_CODES, result_code, tree_finite
+from .._core._results import DIVERGED, RESULT_CODES, SUCCESS, result_code
 from ._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
+from ._state import Packing, check_scales, initial, packing
 
 
 @dataclasses.dataclass
@@ -44,7 +46,8 @@ class Simulation:
 
 def vector_field(t, y, args):
     """The closed loop's right-hand side: `y = (plant state, controller state)`,
-    `args = (plant, controller, reference)`; what `simulate` integrates."""
+    `args = (plant, controller, reference)`; what `simulate` integrates (in the
+    scaled, flat coordinates of `ehsjax._loop._state`)."""
     plant, controller, reference = args
     xp, cs = y
     u, dcs = controller(t, xp, cs, plant, reference)
@@ -59,14 +62,32 @@ def _error_and_u(t, y, args):
     return jnp.stack([e, u])
 
 
-def _divergence_event(bounds):
-    def cond_fn(t, y, args, **kwargs):
-        plant_, ctrl_, ref_ = args
-        xp, cs = y
-        e = plant_.to_strict_feedback(xp)[0] - ref_(t)[0]
-        u, _ = ctrl_(t, xp, cs, plant_, ref_)
-        return (plant_.diverged(xp) | ~tree_finite(cs) | ~(jnp.abs(e) <= bounds.error_bound)
-                | ~(jnp.abs(u) <= bounds.u_bound))
+def _scaled_terms(pack: Packing):
+    """The vector field, the `(e, u)` output and the flat state in the coordinates `z = y / S`."""
+
+    def field(t, z, args):
+        plant, controller, reference, S = args
+        dy = vector_field(t, pack.unravel(z * S), (plant, controller, reference))
+        return ravel_pytree(dy)[0] / S
+
+    def error_and_u(t, z, args):
+        plant, controller, reference, S = args
+        return _error_and_u(t, pack.unravel(z * S), (plant, controller, reference))
+
+    def state(t, z, args):
+        return z * args[3]
+
+    return field, error_and_u, state
+
+
+def _divergence_event(bounds, p: int):
+    # On the plant state and the error only: no second controller evaluation per step.
+    # The |u| bound is applied to the saved u afterwards (see `rollout`).
+    def cond_fn(t, z, args, **kwargs):
+        plant, _, reference, S = args
+        xp = z[:p] * S[:p]
+        e = plant.to_strict_feedback(xp)[0] - reference(t)[0]
+        return plant.diverged(xp) | ~jnp.all(jnp.isfinite(z)) | ~(jnp.abs(e) <= bounds.error_bound)
 
     return diffrax.Event(cond_fn)
 
@@ -74,36 +95,44 @@ def _divergence_event(bounds):
 def rollout(plant, controller, reference, t1, ts_save, ts_metric, options: Options = DEFAULT_OPTIONS, adjoint=None):
     """The traceable core: integrate and return raw arrays (vmap/grad friendly).
 
-    Returns `(ys_save, em, code, stats)` with `ys_save` the state pytree on
-    `ts_save` (or None), `em` the `(e, u)` pairs on `ts_metric`, `code` the result
-    code (`ehsjax.RESULT_CODES`).
+    The state is integrated as one flat vector `z = y / S` (`options.solver.scaled`;
+    `S` from the plant's and controller's `state_scale`). Returns `(ys_save, em,
+    code, stats)` with `ys_save` the state pytree on `ts_save` (or None), `em` the
+    `(e, u)` pairs on `ts_metric`, `code` the result code (`ehsjax.RESULT_CODES`).
     """
     solver, bounds = options.solver, options.bounds
-    y0 = (plant.initial_state(), controller.init(plant, reference))
-    args = (plant, controller, reference)
-    subs = [diffrax.SubSaveAt(ts=ts_metric, fn=_error_and_u)]
+    pack = packing(plant, controller, reference, solver.scaled)
+    z0 = pack.scale(initial(plant, controller, reference))
+    args = (plant, controller, reference, pack.S)
+    field, error_and_u, state = _scaled_terms(pack)
+    subs = [diffrax.SubSaveAt(ts=ts_metric, fn=error_and_u)]
     if ts_save is not None:
-        subs.append(diffrax.SubSaveAt(ts=ts_save))
+        subs.append(diffrax.SubSaveAt(ts=ts_save, fn=state))
     dsolver, ctrl = solver.build()
+    p = int(np.size(plant.initial_state()))
     sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(vector_field),
+        diffrax.ODETerm(field),
         dsolver,
         t0=0.0,
         t1=t1,
         dt0=solver.dt,
-        y0=y0,
+        y0=z0,
         args=args,
         saveat=diffrax.SaveAt(subs=subs),
         stepsize_controller=ctrl,
-        event=_divergence_event(bounds) if bounds.enabled else None,
+        event=_divergence_event(bounds, p) if bounds.enabled else None,
         max_steps=solver.steps_budget(float(t1)),
         throw=False,
         adjoint=adjoint if adjoint is not None else diffrax.RecursiveCheckpointAdjoint(),
     )
     em = sol.ys[0]
-    ys_save = sol.ys[1] if ts_save is not None else None
+    code = result_code(sol.result)
+    if bounds.enabled:
+        too_large = jnp.any(jnp.abs(em[:, 1]) > bounds.u_bound)
+        code = jnp.where((code == SUCCESS) & too_large, DIVERGED, code)
+    ys_save = jax.vmap(pack.unravel)(sol.ys[1]) if ts_save is not None else None
     stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
-    return ys_save, em, result_code(sol.result), stats
+    return ys_save, em, code, stats
 
 
 def _mask_failed_rows(tree, ok_rows, fill):
@@ -167,6 +196,7 @@ def simulate(
     if not (isinstance(save_dt, int | float) and math.isfinite(save_dt) and 0 < save_dt <= t1):
         raise ValueError(f"save_dt must be in (0, t1={t1}]; got {save_dt!r}")
     controller.init(plant, reference)  # order and structure checks, before compiling
+    check_scales(plant, controller, reference)
     ts_save = jnp.asarray(metric_grid(t1, save_dt))
     ts_metric = jnp.asarray(metric_grid(t1, options.metric_dt))
     start = time.perf_counter()

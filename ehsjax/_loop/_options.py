@@ -43,6 +43,7 @@ class Solver(eqx.Module):
     atol: float | None = eqx.field(static=True, default=None)
     dtmax: float | None = eqx.field(static=True, default=None)
     max_steps: int | None = eqx.field(static=True, default=None)
+    scaled: bool = eqx.field(static=True, default=True)
 
     def __check_init__(self):
         if self.method not in _SOLVERS:
@@ -72,7 +73,8 @@ class Solver(eqx.Module):
         return int(math.ceil(t1 / self.dt)) + 16
 
     def describe(self) -> dict:
-        d = {"method": self.method}
+        d = {"method": self.method, "states": "scaled: y / S, S = each state's natural size" if self.scaled
+             else "unscaled (SI units)"}
         if self.adaptive:
             d.update(rtol=self.rtol, atol=self.atol, dt0=self.dt, dtmax=self.dtmax, controller="PID step size")
         else:
@@ -81,7 +83,8 @@ class Solver(eqx.Module):
 
     def text(self) -> str:
         if self.adaptive:
-            return f"{self.method} adaptive rtol={self.rtol:g} atol={self.atol:g}"
+            return (f"{self.method} adaptive rtol={self.rtol:g} atol={self.atol:g}"
+                    + (" on scaled states" if self.scaled else ""))
         return f"{self.method} fixed dt={self.dt:g} s"
 
     def build(self):
@@ -93,17 +96,19 @@ class Solver(eqx.Module):
         return solver, ctrl
 
 
-# The default, chosen by measurement (benchmarks/solver_choice.py, tests/test_closed_loop.py):
-# adaptive Tsit5 at rtol 1e-9 / atol 1e-11 keeps the position error signal within
-# 1e-8 m of a much tighter solve for the PID (1.2e-9 m) and BSC loops on the EHS,
-# at 5e3 (PID) to 1.2e5 (BSC) steps per simulated second.
+# The default, chosen by measurement on the scaled loop (benchmarks/solver_choice.py;
+# the accuracy test is tests/test_closed_loop.py): Dopri8 at rtol = atol = 1e-9 on the
+# scaled states keeps the error signal of every loop (PID, BSC, proposed-revised, the
+# order-4 valve plant) within 1e-8 m of REFERENCE_SOLVER over 2 s, in the fewest
+# wall-seconds of Tsit5 / Dopri5 / Dopri8 at 1e-7..1e-9 (Tsit5 needs 1e-9 for the PID
+# and then takes 2.5x the steps of Dopri8 on proposed-revised).
 # Fixed steps were rejected: at 1e-5 s the BSC transient (|u| up to 6e4 V against
 # near-saturated chamber pressures) is numerically unstable.
-DEFAULT_SOLVER = Solver("tsit5", dt=1e-7, rtol=1e-9, atol=1e-11)
+DEFAULT_SOLVER = Solver("dopri8", dt=1e-7, rtol=1e-9, atol=1e-9)
 """The default solver (chosen by measurement, see the benchmarks page)."""
 # A very tight reference for checks (Dopri8 at rtol 1e-12 exhausts even 1e6 steps on
 # the BSC's stiff first 20 ms; Tsit5 at 1e-11 converges, see benchmarks/solver_choice.py).
-REFERENCE_SOLVER = Solver("tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000)
+REFERENCE_SOLVER = Solver("tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000, scaled=False)
 """A very tight solver for accuracy checks of the default."""
 
 

@@ -13,7 +13,7 @@ from ..._core._validate import check_integer
 from ..._designs import CONTROLLER_PLANT, CONTROLLERS, PLANT_MODELS, make_controller, make_plant
 from ..._loop._options import DEFAULT_OPTIONS, DEFAULT_SOLVER, Options, Solver, check_horizon
 from ..._plant import PRESETS
-from .._inputs import load_gains, load_plant_overrides, load_reference
+from .._inputs import apply_gains, load_gains, load_plant_overrides, load_reference
 from .._io import CLIError
 
 __all__ = ["CLIError", "add_common", "add_solver", "add_yes", "check_count", "check_memory", "check_run_time",
@@ -23,14 +23,17 @@ __all__ = ["CLIError", "add_common", "add_solver", "add_yes", "check_count", "ch
 # trajectory, the signals of one batched chunk) before it refuses to start.
 MAX_SAVED_BYTES = 2 * 2**30
 
-# Measured cost of a batched run: wall seconds per configuration per simulated second
-# (after compile), from `ehsjax.sweep` of 8 configurations (one chunk, +-10% around the
-# defaults of kappa1 / Kp) on the paper preset at the default solver, on this project's
-# 2-core CPU machine (2 shared cores, JAX 0.10.2); see the report of issue "nothing lost,
-# nothing half-done". For controllers not measured the largest measured value is used.
-COST_S_PER_CONFIG_SECOND = {"pid": 0.31, "proposed-revised": 1.2}
-# Compile time of the first chunk [s] (same measurement), added once.
-COMPILE_S = {"pid": 10.0, "proposed-revised": 25.0}
+# Measured cost of a batched run on this project's CPU machine (2 shared cores, JAX 0.10.2,
+# default solver, paper preset): `ehsjax.sweep` of one chunk of 8 configurations (+-10%
+# around the default Kp / kappa1), timed on a second call (compiled), t1 = 2 s (the sweep
+# default): PID 3.94 s wall = 0.25 s per configuration per simulated second (median 1.4e4
+# steps); proposed-revised 31.7 s = 1.98 s per configuration per simulated second (1.35e5
+# steps; its step rate grows over the first second: 0.35 at t1 = 0.5 s, 1.16 at 1 s).
+# The BSC's cost is its violent first 10 ms (1.8e5 steps): 5.3 s per configuration
+# (4 configurations, t1 = 0.2 s, 21.2 s wall), counted as a fixed cost per configuration.
+# Controllers not measured are costed as proposed-revised, the dearest measured rate.
+# Entries: (fixed s per configuration, s per configuration per simulated second, compile s).
+RUN_COST = {"pid": (0.0, 0.25, 9.0), "proposed-revised": (0.0, 2.0, 19.0), "bsc": (5.3, 0.25, 30.0)}
 # A batched run expected to take longer than this needs `--yes`.
 MAX_RUN_S_WITHOUT_YES = 600.0
 
@@ -87,23 +90,6 @@ def build_plant(model: str, preset: str, plant_file: str | None):
         raise CLIError(f"plant file {plant_file!r}: {e}" if plant_file else str(e)) from None
 
 
-def with_gains_named(controller, gains: dict, source: str):
-    """`controller.with_gains(gains)`, and when that fails, an error that names the
-    culprit gain and its value (found by applying the gains one at a time)."""
-    try:
-        return controller.with_gains(gains)
-    except ValueError as e:
-        for k, v in gains.items():
-            if k not in controller.gain_names():
-                continue
-            try:
-                controller.with_gains({k: v})
-            except ValueError as e1:
-                raise CLIError(f"gain {k} = {v!r} in {source!r} is refused by {controller.display_name()!r}: {e1}"
-                               ) from None
-        raise CLIError(f"gains in {source!r} for {controller.display_name()!r}: {e}") from None
-
-
 def check_reference_fits(plant, reference, source: str | None = None):
     """The reference inside the plant's stroke `[0, L]` and below the frequency limit."""
     try:
@@ -122,7 +108,7 @@ def setup(args):
     gains = load_gains(args.gains) if args.gains else None
     controller = make_controller(name, plant) if name is not None else None
     if controller is not None and gains:
-        controller = with_gains_named(controller, gains, args.gains)
+        controller = apply_gains(controller, gains, args.gains)
     ref = load_reference(args.reference) if args.reference else paper_reference()
     check_reference_fits(plant, ref, args.reference)
     return plant, controller, ref
@@ -187,13 +173,14 @@ def check_memory(t1: float, options: Options, *, save_dt: float | None = None, n
 
 
 def expected_run_time(controller_name: str, n_configs: int, t1: float) -> tuple[float, str]:
-    """`(seconds, how)`: the expected wall time of `n_configs` runs of horizon `t1`."""
-    key = controller_name if controller_name in COST_S_PER_CONFIG_SECOND else max(
-        COST_S_PER_CONFIG_SECOND, key=COST_S_PER_CONFIG_SECOND.get)
-    c = COST_S_PER_CONFIG_SECOND[key]
-    secs = n_configs * t1 * c + COMPILE_S[key]
-    how = (f"{n_configs} configurations x {t1:g} s x {c:g} s per configuration per simulated second (measured for "
-           f"{key} on 2 CPU cores) + about {COMPILE_S[key]:g} s compile")
+    """`(seconds, how)`: the expected wall time of `n_configs` runs of horizon `t1`
+    (from `RUN_COST`, measured on 2 CPU cores)."""
+    key = controller_name if controller_name in RUN_COST else "proposed-revised"
+    fixed, rate, compile_s = RUN_COST[key]
+    secs = n_configs * (fixed + t1 * rate) + compile_s
+    per = f"{rate:g} s per configuration per simulated second" + (f" + {fixed:g} s per configuration" if fixed else "")
+    how = (f"{n_configs} configurations x {t1:g} s x {per} (measured for {key} on 2 CPU cores) + about "
+           f"{compile_s:g} s compile")
     return secs, how
 
 

@@ -2,12 +2,14 @@
 
 from __future__ import annotations
 
-from ..._batch._montecarlo import MC_PARAMETERS, check_montecarlo, montecarlo
-from ..._loop._options import check_horizon
-from .._io import atomic_write, write_figure, write_json
+import math
+
+from ..._batch._montecarlo import MC_PARAMETERS, check_montecarlo, montecarlo, parameter_box
+from .._io import atomic_write, check_output_path, write_figure, write_json
 from .._progress import progress_bar
 from .._tables import format_montecarlo
-from ._common import CLIError, add_common, add_solver, options_from, setup
+from ._common import (CLIError, add_common, add_solver, add_yes, check_count, check_memory, check_run_time, check_seed,
+                      check_t1, options_from, setup)
 
 HELP = "robustness: plant parameters uniform in +-spread, batched runs, quantiles"
 
@@ -24,21 +26,45 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="FILE.npz (per-sample parameters, metrics, result codes, meta)")
     p.add_argument("--plot", default=None, help="histogram PNG")
     p.add_argument("--json", default=None, help="the summary table as JSON")
+    add_yes(p)
 
 
 def run(args) -> int:
-    if not str(args.out).endswith(".npz"):
-        raise CLIError(f"--out must end in .npz; got {args.out!r}")
-    if args.plot is not None and not str(args.plot).endswith(".png"):
-        raise CLIError(f"--plot must end in .png; got {args.plot!r}")
+    # Everything is checked before anything is compiled: output paths, numbers, names,
+    # the sampled box (each parameter at both ends), memory, expected time.
+    check_output_path(args.out, ".npz", "--out")
+    if args.plot is not None:
+        check_output_path(args.plot, ".png", "--plot")
+    if args.json is not None:
+        check_output_path(args.json, ".json", "--json")
+    check_count(args.samples, "--samples")
+    if not (math.isfinite(args.spread) and 0.0 < args.spread < 1.0):
+        raise CLIError(f"--spread must be in (0, 1) (a relative half-width: 0.2 = +-20%); got {args.spread!r}")
     samples, spread = check_montecarlo(args.samples, args.spread)
-    if args.seed < 0:
-        raise CLIError(f"--seed must be >= 0; got {args.seed}")
-    if args.chunk_size <= 0:
-        raise CLIError(f"--chunk-size must be positive; got {args.chunk_size}")
-    t1 = check_horizon(args.t1)
+    check_seed(args.seed)
+    check_count(args.chunk_size, "--chunk-size")
+    t1 = check_t1(args.t1)
     names = tuple(n.strip() for n in args.params.split(",") if n.strip())
+    if not names:
+        raise CLIError("--params names no plant parameter")
+    if len(set(names)) != len(names):
+        raise CLIError(f"--params names a parameter twice: {list(names)}")
     plant, controller, ref = setup(args)
+    options = options_from(args)
+    options.check(t1)
+    known = plant.parameter_names()
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise CLIError(f"unknown plant parameter(s) {unknown} in --params; known: {sorted(known)}")
+    try:
+        box = parameter_box(plant, spread, names)
+        for n, (lo, hi) in box.items():  # both ends of the box through the plant's checks
+            plant.replace(**{n: lo})
+            plant.replace(**{n: hi})
+    except ValueError as e:
+        raise CLIError(f"the +-{100 * spread:g}% box is not a valid plant: {e}") from None
+    check_memory(t1, options, batch=min(args.chunk_size, samples), fix="shorten --t1 or lower --chunk-size")
+    check_run_time(args, args.controller, samples, t1, "montecarlo")
     print(f"ehsjax montecarlo: {controller.display_name()!r} on preset {args.preset!r}, {samples} plants, "
           f"+-{100 * spread:g}% uniform on {list(names)}, seed {args.seed}, t1 = {t1:g} s")
     mc = montecarlo(plant, controller, samples, spread, args.seed, t1, reference=ref, names=names,

@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
-from ..._core._reference import SineSumReference
-from ..._loop._options import check_horizon
-from .._inputs import load_gains, load_plant_overrides
-from .._reproduce import DEFAULT_T1, run_reproduce
+from ..._core._reference import paper_reference
+from ..._designs import make_controller
+from .._inputs import load_gains, load_plant_overrides, load_reference
+from .._io import check_output_folder
+from .._reproduce import DEFAULT_T1, REPRODUCE_CONTROLLERS, SAVE_DT, prepare_reproduce, run_reproduce
 from .._tables import format_reproduce
-from ._common import add_common, add_solver, options_from
+from ._common import add_common, add_solver, build_plant, check_memory, check_reference_fits, check_t1, options_from, state_size
 
 HELP = "Section 5: PID, BSC and the proposed controller, metrics and figures"
 
@@ -21,13 +22,24 @@ def add_arguments(p):
 
 
 def run(args) -> int:
-    t1 = check_horizon(args.t1)
+    # Everything is checked before anything is compiled and before --out is created:
+    # the folder, the horizon, every input file, the controllers with the gains, memory.
+    check_output_folder(args.out, "--out")
+    t1 = check_t1(args.t1)
     gains = load_gains(args.gains) if args.gains else None
+    plant = build_plant("ehs", args.preset, args.plant)
     overrides = load_plant_overrides(args.plant) if args.plant else None
-    ref = SineSumReference.from_json(args.reference) if args.reference else None
+    ref = load_reference(args.reference) if args.reference else None
+    check_reference_fits(plant, ref if ref is not None else paper_reference(), args.reference)
+    options = options_from(args)
+    options.check(t1)
+    check_memory(t1, options, save_dt=SAVE_DT, n_state=state_size(plant, make_controller("proposed-revised", plant),
+                                                                  paper_reference()),
+                 batch=len(REPRODUCE_CONTROLLERS))
+    prepare_reproduce(args.out, args.preset, t1, gains, overrides, ref, options, gains_source=args.gains)
     print(f"ehsjax reproduce: preset {args.preset!r}, t1 = {t1:g} s, writing to {args.out}/")
-    metrics = run_reproduce(args.out, args.preset, t1, gains, overrides, ref, options_from(args),
-                            figures=not args.no_figures)
+    metrics = run_reproduce(args.out, args.preset, t1, gains, overrides, ref, options,
+                            figures=not args.no_figures, gains_source=args.gains)
     print()
     print(format_reproduce(metrics))
     print(f"\nwrote {args.out}/metrics.json" + ("" if args.no_figures else " and figures fig2-fig9 (PNG)"))

@@ -9,9 +9,8 @@ import numpy as np
 from ..._core._results import RESULT_CODES
 from ..._loop._analysis import estimation_errors, true_terms_along
 from ..._loop._continuous import simulate
-from ..._loop._options import check_horizon
-from .._io import atomic_write
-from ._common import CLIError, add_common, add_solver, fmt, how, options_from, setup
+from .._io import atomic_write, check_output_path
+from ._common import add_common, add_solver, check_memory, check_t1, fmt, how, options_from, setup, state_size
 
 HELP = "simulate one closed loop and save it as .npz"
 
@@ -40,12 +39,18 @@ def _arrays(plant, controller, sim, meta):
     return arrays
 
 
+SAVE_DT = 1e-3  # the saved trajectory's spacing (simulate's default)
+
+
 def run(args) -> int:
-    if not str(args.out).endswith(".npz"):
-        raise CLIError(f"--out must end in .npz; got {args.out!r}")
-    t1 = check_horizon(args.t1)
+    # Everything is checked before anything is compiled: output path, horizon, inputs, memory.
+    check_output_path(args.out, ".npz", "--out")
+    t1 = check_t1(args.t1)
     plant, controller, ref = setup(args)
-    sim = simulate(plant, controller, ref, t1, options=options_from(args))
+    options = options_from(args)
+    options.check(t1)
+    check_memory(t1, options, save_dt=SAVE_DT, n_state=state_size(plant, controller, ref))
+    sim = simulate(plant, controller, ref, t1, options=options, save_dt=min(SAVE_DT, t1))
     meta = dict(sim.meta)
     meta.update(preset=args.preset, metrics=sim.metrics, result=sim.result,
                 result_text=RESULT_CODES[sim.result], stats=sim.stats)

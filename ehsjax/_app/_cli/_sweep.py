@@ -6,14 +6,14 @@ import math
 
 import numpy as np
 
-from ..._batch._params import grid, random_samples
+from ..._batch._params import MAX_CONFIGS, grid, parse_range, random_samples, resolve, validate_values
 from ..._batch._sweep import sweep
 from ..._core._metrics import METRIC_NAMES
 from ..._core._results import RESULT_CODES
-from ..._loop._options import check_horizon
-from .._io import atomic_write, write_figure
+from .._io import atomic_write, check_output_path, write_figure
 from .._progress import progress_bar
-from ._common import CLIError, add_common, add_solver, options_from, setup
+from ._common import (CLIError, add_common, add_solver, add_yes, check_count, check_memory, check_run_time, check_seed,
+                      check_t1, options_from, setup)
 
 HELP = "batched gain / parameter sweep in one compiled call"
 
@@ -31,36 +31,37 @@ def add_arguments(p):
     p.add_argument("--top", type=int, default=5)
     p.add_argument("--out", required=True)
     p.add_argument("--plot", default=None, help="heatmap PNG (first two parameters)")
+    add_yes(p)
 
 
-def parse_range(text: str) -> tuple[str, float, float, int]:
-    """`name=lo:hi:count` -> `(name, lo, hi, count)`."""
+def _params(args, plant, controller):
+    """The swept values, after checking names, counts, sizes and values (nothing allocated
+    before the total number of configurations is known to be within the limit)."""
     try:
-        name, rng = text.split("=", 1)
-        lo, hi, cnt = rng.split(":")
-        lo, hi = float(lo), float(hi)
-        cnt = int(cnt)
-    except ValueError:
-        raise CLIError(f"--param must look like name=lo:hi:count (e.g. kappa1=100:1000:8); got {text!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi)):
-        raise CLIError(f"range of {name!r} must be finite; got {lo}:{hi}")
-    if cnt <= 0:
-        raise CLIError(f"count of {name!r} must be positive; got {cnt}")
-    if hi < lo or (hi == lo and cnt > 1):
-        raise CLIError(f"range of {name!r} is empty or inverted: {lo}:{hi}")
-    return name.strip(), lo, hi, cnt
-
-
-def _params(args):
-    ranges = [parse_range(t) for t in args.param]
+        ranges = [parse_range(t) for t in args.param]
+    except ValueError as e:
+        raise CLIError(str(e)) from None
     names = [r[0] for r in ranges]
     if len(set(names)) != len(names):
         raise CLIError(f"a parameter is given twice: {names}")
+    spec = resolve(plant, controller, names, what="sweep parameter (--param)")
+    # The extremes of every range through the constructors' checks (e.g. gamma2 < 0, Ps <= Pt).
+    validate_values(plant, controller, spec, [np.array([lo, hi]) for _, lo, hi, _ in ranges])
     if args.random is not None:
-        if args.random <= 0:
-            raise CLIError(f"--random must be a positive count; got {args.random}")
-        return names, random_samples({n: (lo, hi) for n, lo, hi, _ in ranges}, args.random, args.seed, log=args.log)
-    return names, grid({n: (lo, hi, c) for n, lo, hi, c in ranges}, log=args.log)
+        n = check_count(args.random, "--random")
+        return names, n, lambda: random_samples({n_: (lo, hi) for n_, lo, hi, _ in ranges}, n, args.seed,
+                                                log=args.log)
+    grid_ranges = {n_: (lo, hi, c) for n_, lo, hi, c in ranges}
+    n = math.prod(c for _, _, _, c in ranges)
+    if n > MAX_CONFIGS:
+        counts = " x ".join(str(c) for _, _, _, c in ranges)
+        raise CLIError(f"the grid has {counts} = {n} configurations, above the limit of {MAX_CONFIGS}: use fewer "
+                       "points per --param (or --random N)")
+    if args.log:
+        bad = [(n_, lo) for n_, lo, _, _ in ranges if lo <= 0]
+        if bad:
+            raise CLIError(f"--log needs positive ranges; {bad[0][0]!r} starts at {bad[0][1]}")
+    return names, n, lambda: grid(grid_ranges, log=args.log)
 
 
 def _report(res, names, args):
@@ -82,18 +83,27 @@ def _report(res, names, args):
 
 
 def run(args) -> int:
+    # Everything is checked before anything is allocated or compiled: output paths, names,
+    # numbers, sizes, memory, expected time.
     if not args.param:
         raise CLIError("give at least one --param name=lo:hi:count")
-    if not str(args.out).endswith(".npz"):
-        raise CLIError(f"--out must end in .npz; got {args.out!r}")
+    check_output_path(args.out, ".npz", "--out")
+    if args.plot:
+        check_output_path(args.plot, ".png", "--plot")
     if args.metric not in METRIC_NAMES or args.metric == "success":
         raise CLIError(f"--metric must be one of {[m for m in METRIC_NAMES if m != 'success']}; got {args.metric!r}")
-    if args.top <= 0:
-        raise CLIError(f"--top must be positive; got {args.top}")
-    t1 = check_horizon(args.t1)
+    check_count(args.top, "--top")
+    check_count(args.chunk_size, "--chunk-size")
+    check_seed(args.seed)
+    t1 = check_t1(args.t1)
     plant, controller, ref = setup(args)
-    names, params = _params(args)
-    res = sweep(plant, controller, params, ref, t1, options=options_from(args), chunk_size=args.chunk_size,
+    options = options_from(args)
+    options.check(t1)
+    names, n, make_values = _params(args, plant, controller)
+    check_memory(t1, options, batch=min(args.chunk_size, n), what="--t1", fix="shorten --t1 or lower --chunk-size")
+    check_run_time(args, args.controller, n, t1, "sweep")
+    params = make_values()
+    res = sweep(plant, controller, params, ref, t1, options=options, chunk_size=args.chunk_size,
                 progress=progress_bar("sweep"))
     res.meta["preset"] = args.preset
     atomic_write(args.out, res.save, ".npz")

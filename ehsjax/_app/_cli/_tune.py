@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import math
+import sys
+
 import numpy as np
 
 from ..._batch._generalise import evaluate_generalisation
-from ..._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, tune
+from ..._batch._params import resolve
+from ..._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, lower_bound, tune
 from ..._certificate import certify
-from ..._loop._options import check_horizon
-from .._io import write_figure, write_json
+from .._io import check_output_path, write_figure, write_json
 from .._tables import format_evaluation
-from ._common import CLIError, add_common, add_solver, options_from, setup
+from ._common import CLIError, add_common, add_solver, check_count, check_memory, check_seed, check_t1, options_from, setup
 
 HELP = "gradient-based gain tuning through the rollout, against (72)"
 
@@ -48,21 +51,54 @@ def _certificate_lines(controller, tuned, plant):
 
 
 def run(args) -> int:
-    if not str(args.out).endswith(".json"):
-        raise CLIError(f"--out must end in .json; got {args.out!r}")
-    if args.steps <= 0:
-        raise CLIError(f"--steps must be positive; got {args.steps}")
-    if args.starts <= 0:
-        raise CLIError(f"--starts must be positive; got {args.starts}")
-    t1 = check_horizon(args.t1)
+    # Everything is checked before anything is compiled: output paths, numbers, gain names
+    # and their constraints, memory.
+    check_output_path(args.out, ".json", "--out")
+    if args.plot:
+        check_output_path(args.plot, ".png", "--plot")
+    check_count(args.steps, "--steps")
+    check_count(args.starts, "--starts")
+    check_seed(args.seed)
+    if not (math.isfinite(args.lr) and args.lr > 0):
+        raise CLIError(f"--lr (the Adam learning rate on log-gains) must be a finite number > 0; got {args.lr!r}")
+    for flag, v in (("--w-effort", args.w_effort), ("--w-chattering", args.w_chattering), ("--w-margin", args.w_margin)):
+        if not (math.isfinite(v) and v >= 0):
+            raise CLIError(f"{flag} must be a finite number >= 0; got {v!r}")
+    t1 = check_t1(args.t1)
     plant, controller, ref = setup(args)
     names = [n.strip() for n in args.params.split(",") if n.strip()]
+    if not names:
+        raise CLIError("--params names no gain to tune")
+    if len(set(names)) != len(names):
+        raise CLIError(f"--params names a gain twice: {names}")
+    plant_names = [n for n in names if n in plant.parameter_names()]
+    if plant_names:
+        raise CLIError(f"--params: only controller gains can be tuned; {plant_names} are plant parameters")
+    tunable = [n for n in controller.gain_names() if n != "iota"]
+    unknown = [n for n in names if n not in tunable]
+    if unknown:
+        raise CLIError(f"unknown gain to tune {unknown} in --params for controller {controller.display_name()!r}; "
+                       f"its gains: {tunable}")
+    resolve(plant, controller, names, what="gain to tune (--params)")
+    iota = controller.iota if controller.has_iota else 0.6
+    gains = controller.gains()
+    for n in names:
+        lo, why = lower_bound(n, iota)
+        if not float(gains[n]) > lo:
+            raise CLIError(f"--params: the initial {n} = {float(gains[n]):g} violates {why} (needs > {lo:g})")
     options = options_from(args, TUNE_OPTIONS)
+    options.check(t1)
+    # Forward and reverse pass keep about the metric grid of every start (and its cotangent).
+    check_memory(t1, options, batch=2 * args.starts, fix="shorten --t1 or use fewer --starts")
     weights = CostWeights(tracking=1.0, effort=args.w_effort, chattering=args.w_chattering, margin=args.w_margin)
     print(f"ehsjax tune: {args.controller!r} on preset {args.preset!r}, tuning {names}, t1 = {t1:g} s, "
           f"{args.steps} steps x {args.starts} start(s)")
     res = tune(plant, controller, names, ref, t1, steps=args.steps, starts=args.starts, seed=args.seed,
                learning_rate=args.lr, weights=weights, options=options, log=print)
+    if res.meta.get("stopped"):
+        print(f"ehsjax tune: error: {res.meta['stopped']}; nothing written (rerun with a smaller --lr)",
+              file=sys.stderr)
+        return 1
     tuned = controller.with_gains(res.best_gains)
     print()
     print("tuned gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in res.best_gains.items()))

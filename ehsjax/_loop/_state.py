@@ -1,0 +1,73 @@
+"""The closed loop's state as one flat, scaled vector.
+
+The plant's physical state and the controller's internal states are packed into
+one vector `z = y / S`, with `S` the natural size of every state (declared by the
+plant, `state_scale()`, and the controller, `state_scale(plant, reference)`), so
+one relative and absolute tolerance means the same thing for metres, pascals,
+newtons and norm estimates of 2e5. One flat leaf instead of a pytree of many
+also makes each solver step cheaper (measured in `benchmarks/step_cost.py`).
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.flatten_util import ravel_pytree
+
+from .._core._validate import concrete
+
+
+class Packing(NamedTuple):
+    """How `(plant state, controller state)` maps to the flat vector `z` (traceable)."""
+
+    S: jax.Array  # flat scales (ones when not scaled)
+    unravel: object  # flat y -> (plant state, controller state)
+    n: int  # length of z
+
+    def unscale(self, z):
+        return self.unravel(z * self.S)
+
+    def scale(self, y):
+        return ravel_pytree(y)[0] / self.S
+
+
+def initial(plant, controller, reference):
+    return plant.initial_state(), controller.init(plant, reference)
+
+
+def scales(plant, controller, reference):
+    """`(plant scale, controller scale)`, shaped like the initial state."""
+    return plant.state_scale(), controller.state_scale(plant, reference)
+
+
+def packing(plant, controller, reference, scaled: bool = True) -> Packing:
+    y0 = initial(plant, controller, reference)
+    flat0, unravel = ravel_pytree(y0)
+    if scaled:
+        S = ravel_pytree(scales(plant, controller, reference))[0]
+    else:
+        S = jnp.ones_like(flat0)
+    return Packing(S, unravel, int(flat0.shape[0]))
+
+
+def check_scales(plant, controller, reference) -> None:
+    """Scales that are non-positive, non-finite or not shaped like the state raise a
+    ValueError naming the state, before anything is compiled."""
+    y0 = initial(plant, controller, reference)
+    s = scales(plant, controller, reference)
+    owners = ("plant", f"controller {controller.display_name()!r}")
+    for owner, a, b in zip(owners, y0, s, strict=True):
+        ta, tb = jax.tree_util.tree_structure(a), jax.tree_util.tree_structure(b)
+        if ta != tb:
+            raise ValueError(f"the {owner}'s state_scale has structure {tb}, but its state has structure {ta}")
+        for (path, leaf), sc in zip(jax.tree_util.tree_flatten_with_path(a)[0], jax.tree_util.tree_leaves(b),
+                                    strict=True):
+            name = jax.tree_util.keystr(path) or "state"
+            if np.shape(leaf) != np.shape(sc):
+                raise ValueError(f"the {owner}'s scale of {name} has shape {np.shape(sc)}, its state {np.shape(leaf)}")
+            v = concrete(sc)
+            if v is not None and not (np.all(np.isfinite(v)) and np.all(v > 0)):
+                raise ValueError(f"the {owner}'s scale of {name} must be finite and > 0; got {v.tolist()}")
