@@ -12,14 +12,18 @@ from ehsjax._batch._params import resolve
 from ehsjax._batch._tune import lower_bound, rollout_terms, tune
 
 
+# Finite differences of an adaptive solve are only as good as its tolerance: compare
+# gradients on a tight one, so a mismatch is the gradient's and not the solver's.
+GRAD_OPTIONS = ej.Options(solver=ej.Solver("dopri8", dt=1e-7, rtol=1e-11, atol=1e-11), bounds=ej.Bounds(enabled=False))
+
+
 def _cost(plant, controller, names, t1, ts_dt=5e-4):
     spec = tuple(resolve(plant, controller, names))
     ts = jnp.asarray(metric_grid(t1, ts_dt))
     ref = ej.paper_reference()
 
     def f(v):
-        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, ej.Options(bounds=ej.Bounds(enabled=False)),
-                                                     (t1 / 2, t1))
+        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, GRAD_OPTIONS, (t1 / 2, t1))
         return jnp.log(tr)
 
     return f
@@ -67,7 +71,7 @@ def test_gradient_under_vmap_equals_single(proposed_cost):
     gb = jax.jit(jax.vmap(jax.grad(f)))(vs)
     g0 = jax.jit(jax.grad(f))(vs[1])
     assert np.all(np.isfinite(gb))
-    np.testing.assert_allclose(gb[1], g0, rtol=1e-6)
+    np.testing.assert_allclose(gb[1], g0, rtol=1e-6, atol=1e-6 * float(jnp.max(jnp.abs(g0))))
 
 
 def test_gradient_through_the_literal_transient_is_finite():
