@@ -76,11 +76,13 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from jax.flatten_util import ravel_pytree
 
 from .._core._metrics import compute_metrics
 from .._core._reference import paper_reference
 from .._core._results import result_code, tree_finite
 from ._options import DEFAULT_OPTIONS, Options, Solver, check_horizon
+from ._state import check_scales, packing
 
 MAX_SAMPLES = 10_000_000
 
@@ -166,17 +168,26 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
     ks = jnp.arange(N)
     frac = jnp.arange(1, M + 1, dtype=jnp.float64) / M
 
-    def err_fn(t, y, args):
-        plant_, _, ref_, u_held, _ = args
-        return plant_.to_strict_feedback(y[0])[0] - ref_(t)[0]
+    # Integrated as one flat vector z = y / S (see `ehsjax._loop._state`); S travels in args.
+    pack = packing(plant, controller, reference, solver.scaled)
+    p = int(jnp.size(plant.initial_state()))
+
+    def zfield(t, z, args):
+        S = args[-1]
+        dy = field(t, pack.unravel(z * S), args[:-1])
+        return ravel_pytree(dy)[0] / S
+
+    def err_fn(t, z, args):
+        plant_, _, ref_, _, _, S = args
+        return plant_.to_strict_feedback(z[:p] * S[:p])[0] - ref_(t)[0]
 
     event = None
     if bounds.enabled:
-        def cond_fn(t, y, args, **kwargs):
-            plant_, _, ref_, _, _ = args
-            xp_, cs_ = y
+        def cond_fn(t, z, args, **kwargs):
+            plant_, _, ref_, _, _, S = args
+            xp_ = z[:p] * S[:p]
             e_ = plant_.to_strict_feedback(xp_)[0] - ref_(t)[0]
-            return plant_.diverged(xp_) | ~tree_finite(cs_) | ~(jnp.abs(e_) <= bounds.error_bound)
+            return plant_.diverged(xp_) | ~jnp.all(jnp.isfinite(z)) | ~(jnp.abs(e_) <= bounds.error_bound)
 
         event = diffrax.Event(cond_fn)
 
@@ -201,14 +212,13 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
         else:
             dt0 = jnp.clip(dt_guess, 1e-12, tb - ta)
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(field), dsolver, t0=t0, t1=tb, dt0=dt0, y0=(xp, cs),
-            args=(plant, controller, reference, u_safe, x_meas),
+            diffrax.ODETerm(zfield), dsolver, t0=t0, t1=tb, dt0=dt0, y0=pack.scale((xp, cs)),
+            args=(plant, controller, reference, u_safe, x_meas, pack.S),
             saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=err_fn), diffrax.SubSaveAt(t1=True)]),
             stepsize_controller=ctrl, max_steps=max_steps, throw=False, event=event,
         )
         scode = result_code(sol.result)
-        xp_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][0])
-        cs_new = jax.tree_util.tree_map(lambda a: a[-1], sol.ys[1][1])
+        xp_new, cs_new = pack.unscale(sol.ys[1][-1])
         if euler:  # c_{k+1} = c_k + (t_{k+1} - t_k) c'(t_k, x_meas,k, c_k)
             cs_new = jax.tree_util.tree_map(lambda a, d: a + (tb - ta) * d, cs, dcs_k)
         ok_int = alive & (scode == 0)
@@ -314,6 +324,7 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
     _check_update(controller_update)
     options.check(t1)
     controller.init(plant, reference)
+    check_scales(plant, controller, reference)
     solver, metric_dt = options.solver, options.metric_dt
     start = time.perf_counter()
     # noise and seed as arrays: traced, so new values do not recompile
@@ -357,6 +368,7 @@ def sampled_batch(plant, controller, reference=None, t1: float = 3.0, Ts: float 
     _check_update(controller_update)
     options.check(t1)
     controller.init(plant, reference)
+    check_scales(plant, controller, reference)
     m, code, steps = _sampled_batch_jit(plant, controller, reference, t1, Ts, jnp.asarray(noises),
                                         jnp.asarray(seeds, dtype=jnp.uint32), options, controller_update)
     m, code, steps = jax.tree_util.tree_map(np.asarray, jax.block_until_ready((m, code, steps)))
