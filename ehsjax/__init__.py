@@ -61,6 +61,7 @@ from ._core._metrics import METRIC_NAMES as METRIC_NAMES
 from ._core._observer import NDSODesign as NDSODesign
 from ._core._rbf import GaussianRBF as GaussianRBF
 from ._core._reference import SineSumReference as SineSumReference
+from ._core._reference import check_reference as check_reference
 from ._core._reference import paper_reference as paper_reference
 from ._core._results import RESULT_CODES as RESULT_CODES
 from ._designs import CONTROLLER_NOTES as CONTROLLER_NOTES

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from ehsjax._app._cli import main
+from ehsjax._loop._options import DEFAULT_SOLVER
 
 
 def test_simulate_writes_the_documented_npz(tmp_path, capsys):
@@ -21,7 +22,7 @@ def test_simulate_writes_the_documented_npz(tmp_path, capsys):
     for sym in ("L", "A1", "A2", "m", "b1", "b2", "b3", "Fext", "beta", "V10", "V20", "kt", "Ps", "Pt", "Ct"):
         assert sym in meta["plant_parameters"]
     printed = capsys.readouterr().out
-    assert "max_abs_error_steady" in printed and "solver tsit5" in printed
+    assert "max_abs_error_steady" in printed and f"solver {DEFAULT_SOLVER.method}" in printed
 
 
 def test_simulate_proposed_saves_estimates(tmp_path):
@@ -97,3 +98,40 @@ def test_certify_json(tmp_path):
         assert key in d
     obs = [c for c in d["conditions"] if c["name"] == "observer"]
     assert len(obs) == 1 and obs[0]["holds"] is False and obs[0]["margin"] < 0
+
+
+def _no_temp_files(folder):
+    return [p.name for p in folder.iterdir() if p.name.startswith(".") or p.name.startswith("tmp")]
+
+
+def test_failed_run_writes_strict_json_with_the_umask(tmp_path, capsys):
+    """A run that leaves the stroke (a 2 kN load): inf metrics are written as null, with
+    a note naming them; files get the umask's permissions; no temporary file is left."""
+    import os
+    import stat
+
+    import ehsjax as ej
+
+    p = _write(tmp_path, "p.json", '{"Fext": 2000.0}')
+    out = tmp_path / "f.npz"
+    old = os.umask(0o022)
+    try:
+        assert main(["simulate", "--controller", "pid", "--plant", p, "--t1", "0.3", "--out", str(out)]) == 0
+        metrics = ej.run_reproduce(tmp_path / "rep", t1=0.3, plant_overrides={"Fext": 2000.0}, controllers=("pid",),
+                                   figures=False, log=lambda *a: None)
+    finally:
+        os.umask(old)
+    meta_text = str(np.load(out)["meta"])
+    assert "Infinity" not in meta_text and "NaN" not in meta_text
+    meta = json.loads(meta_text)
+    assert meta["result"] != 0 and meta["metrics"]["rms_error_steady"] is None
+    assert "metrics.rms_error_steady" in meta["notes"][0]
+    assert stat.S_IMODE(out.stat().st_mode) == 0o644
+    assert metrics["controllers"]["pid"]["result"] != "success"
+    text = (tmp_path / "rep" / "metrics.json").read_text()
+    assert "Infinity" not in text and "NaN" not in text
+    doc = json.loads(text)
+    assert doc["controllers"]["pid"]["rms_error_steady"] is None
+    assert any("controllers.pid.rms_error_steady" in n for n in doc["notes"])
+    assert stat.S_IMODE((tmp_path / "rep" / "metrics.json").stat().st_mode) == 0o644
+    assert _no_temp_files(tmp_path) == [] and _no_temp_files(tmp_path / "rep") == []

@@ -46,7 +46,8 @@ def _code_cells(nb):
 def _check_outputs(name, nb):
     cells = _code_cells(nb)
     counts = [c.execution_count for c in cells]
-    assert all(n is not None for n in counts), f"{name}: cells that never ran: {[i for i, n in enumerate(counts) if n is None]}"
+    never = [i for i, n in enumerate(counts) if n is None]
+    assert not never, f"{name}: code cells that never ran: {never}"
     assert counts == list(range(counts[0], counts[0] + len(cells))), (
         f"{name}: execution counts {counts}: not one top-to-bottom run")
     for i, c in enumerate(cells):

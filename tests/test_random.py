@@ -11,7 +11,8 @@ The boxes, documented here and in the strategies below:
 
 A run either succeeds with finite metrics or is flagged (result code != 0) with inf
 error metrics; never NaN. Horizons are short (t1 <= 0.3 s) and examples few; every
-test compiles once (new values of the same structure do not recompile).
+test compiles once (new values of the same structure do not recompile). The gradient
+checks (30-50 s, mostly compile) are marked slow; tests/test_gradients.py has the fixed-point ones.
 """
 
 from __future__ import annotations
@@ -122,6 +123,7 @@ _PID_G = jax.jit(jax.grad(lambda v: _PID_COST(v)[0]))
 _PID_OK = jax.jit(lambda v: _PID_COST(v)[1])
 
 
+@pytest.mark.slow  # about 30 s: the gradient and the forward rollout compile
 @settings(max_examples=5, **SETTINGS)
 @given(scale=st.tuples(*[st.floats(0.7, 1.3)] * 3))
 def test_pid_cost_gradient_is_finite_and_matches_central_differences(scale):
@@ -130,16 +132,23 @@ def test_pid_cost_gradient_is_finite_and_matches_central_differences(scale):
     assert np.all(np.isfinite(g)), g
     if not bool(_PID_OK(v)):  # the loop did not converge: finiteness is all that is promised
         return
-    for i in range(3):
-        h = 1e-4 * float(v[i])
-        e = jnp.zeros(3).at[i].set(h)
-        fd = (float(_PID_F(v + e)) - float(_PID_F(v - e))) / (2 * h)
-        # As relative sensitivities d log(cost) / d log(gain); below 1e-6 the finite
-        # difference is at the adaptive solver's tolerance.
-        assert g[i] * float(v[i]) == pytest.approx(fd * float(v[i]), rel=2e-3, abs=1e-6), (i, g, fd)
+    _matches_fd(_PID_F, v, g, rel_step=1e-4)
 
 
-@pytest.mark.slow
+def _matches_fd(f, v, g, rel_step):
+    """Compared as relative sensitivities d log(cost) / d log(gain). A sensitivity 1e-5
+    of the largest (the PID's Kd: 4e-5 against 5 for Kp and Ki) is at the level of the
+    adaptive solver's tolerance, where the finite difference is noise: hence `abs`."""
+    sens = np.asarray(g) * np.asarray(v)
+    tol = max(1e-6, 2e-5 * float(np.max(np.abs(sens))))
+    for i in range(len(v)):
+        h = rel_step * float(v[i])
+        e = jnp.zeros(len(v)).at[i].set(h)
+        fd = (float(f(v + e)) - float(f(v - e))) / (2 * h)
+        assert sens[i] == pytest.approx(fd * float(v[i]), rel=2e-3, abs=tol), (i, sens, fd * float(v[i]))
+
+
+@pytest.mark.slow  # about 50 s
 @settings(max_examples=4, **SETTINGS)
 @given(scale=st.tuples(*[st.floats(0.7, 1.3)] * 4))
 def test_proposed_revised_cost_gradient_is_finite_and_matches_central_differences(scale):
@@ -149,11 +158,7 @@ def test_proposed_revised_cost_gradient_is_finite_and_matches_central_difference
     assert np.all(np.isfinite(gv)), gv
     if not bool(ok(v)):
         return
-    for i in range(4):
-        h = 1e-3 * float(v[i])
-        e = jnp.zeros(4).at[i].set(h)
-        fd = (float(f(v + e)) - float(f(v - e))) / (2 * h)
-        assert gv[i] * float(v[i]) == pytest.approx(fd * float(v[i]), rel=2e-3, abs=1e-6), (i, gv, fd)
+    _matches_fd(f, v, gv, rel_step=1e-3)
 
 
 def _proposed_cost():

@@ -146,7 +146,7 @@ def test_certificate_is_reproducible_and_strict_json(loop):
     assert a.worst["smallest_margin"] == pytest.approx(float(a.smallest.min()))
     assert a.nominal["params"]["m"] == pytest.approx(0.327)
     doc = _strict_loads(json.dumps(a.to_dict(), allow_nan=False))
-    assert len(doc["samples"]) == 4 and doc["seed"] == 3 and doc["how"]["solver"]["method"] == "tsit5"
+    assert len(doc["samples"]) == 4 and doc["seed"] == 3 and doc["how"]["solver"]["method"] == ehsjax.DEFAULT_SOLVER.method
 
 
 def test_tiny_e_max_gives_k_equal_to_n(loop):
@@ -198,6 +198,7 @@ def test_falsifier_finds_a_margin_no_better_than_random(loop):
     assert cmp["start_worst_margin"] == pytest.approx(float(cert.smallest.min()), rel=1e-9)
     # The worst case re-evaluated with `simulate` has the margin tracked during the search.
     it, st = f.worst["found_at"]["iteration"], f.worst["found_at"]["start"]
+    assert f.worst["target_margin"] == f.worst["smallest_margin"]
     assert f.worst["smallest_margin"] == pytest.approx(float(f.history["exact"][it, st]), rel=1e-6, abs=1e-9)
     for k, (lo, hi) in f.box.items():
         assert lo <= f.worst["params"][k] <= hi

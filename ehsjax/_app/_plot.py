@@ -619,7 +619,7 @@ def fig_falsification(fals):
         ax.plot(np.arange(1, bsf.size + 1), bsf, color="tab:gray", label="uniform random samples")
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("rollouts")
-    ax.set_ylabel("smallest spec margin so far [-]")
+    ax.set_ylabel(f"{fals.comparison['target']} so far [-]")
     ax.legend(fontsize=7)
     ax.set_title("worst case found", fontsize=9)
     sim = fals.simulation
@@ -633,7 +633,8 @@ def fig_falsification(fals):
     ax.set_xlabel("t [s]")
     ax.set_ylabel("|x1 - x1d| [m]")
     ax.legend(fontsize=7)
-    ax.set_title(f"worst case: smallest margin {fals.worst['smallest_margin']:.3g} (grey: steady window)", fontsize=9)
+    ax.set_title(f"worst case: {fals.comparison['target']} {fals.worst['target_margin']:.3g} (grey: steady window)",
+                 fontsize=9)
     ax = axes[2]
     ax.plot(sim.t_metric, sim.u_metric, color="tab:blue", lw=0.8)
     for s in (1, -1):

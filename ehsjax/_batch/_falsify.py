@@ -90,8 +90,9 @@ class FalsificationResult:
 
     - `names`, `box`: the searched parameters and their box;
     - `history`: per iteration (rows) and start (columns): `surrogate` and `exact`
-      smallest margins, `params` (iterations x starts x P), `failed` (run did not
-      finish), and `wall_s` (cumulative, the first row includes compilation);
+      target margins (the smallest margin, or the `target` condition's), `params`
+      (iterations x starts x P), `failed` (run did not finish), and `wall_s`
+      (cumulative, the first row includes compilation);
     - `worst`: the worst plant found (parameters, exact margins re-evaluated with
       `simulate`, metrics, result code); `simulation`: that run (for figures);
     - `random`: the same number of uniform random samples in the box, run by
@@ -132,7 +133,7 @@ class FalsificationResult:
         return clean
 
 
-def _initial_points(init, box, names, starts, seed):
+def _initial_points(init, box, names, starts, seed, target):
     lo = np.array([box[n][0] for n in names])
     hi = np.array([box[n][1] for n in names])
     if init is None:
@@ -143,9 +144,10 @@ def _initial_points(init, box, names, starts, seed):
         missing = [n for n in names if n not in init.params]
         if missing:
             raise ValueError(f"the certificate given as init did not draw {missing}; it drew {list(init.params)}")
-        idx = init.worst_indices(starts)
+        idx = init.worst_indices(starts, target)
         x0 = np.stack([init.params[n][idx] for n in names], axis=1)
-        how = f"the {len(idx)} worst samples of a scenario certificate (indices {idx.tolist()})"
+        by = "smallest margin" if target is None else f"margin {target}"
+        how = f"the {len(idx)} worst samples of a scenario certificate by {by} (indices {idx.tolist()})"
     else:
         x0 = np.atleast_2d(np.asarray(init, dtype=np.float64))
         if x0.shape[1] != len(names):
@@ -166,6 +168,7 @@ def falsify(
     box: dict | None = None,
     *,
     init=None,
+    target: str | None = None,
     params=None,
     spread: float = 0.2,
     starts: int = 4,
@@ -191,6 +194,9 @@ def falsify(
     - `init`: starting points: a `ScenarioCertificate` (its `starts` worst samples),
       an array `(starts, P)` in the box's order, or None (`starts` uniform points,
       `seed`).
+    - `target`: the margin to drive down: None for the smallest over the spec's
+      conditions, or one condition's name (`spec.names`), e.g. when another
+      condition binds equally for every plant (a peak `|u|` at `t = 0`).
     - `steps`, `learning_rate`: Adam iterations and rate in box-normalised
       coordinates (0.1 = a tenth of the box's width).
     - `random_baseline`: also run `starts x (steps + 1)` uniform random samples
@@ -204,6 +210,9 @@ def falsify(
     """
     if not isinstance(spec, Spec):
         raise ValueError(f"spec must be an ehsjax.Spec; got {spec!r}")
+    if target is not None and target not in spec.names:
+        raise ValueError(f"target must be None or one of the spec's conditions {list(spec.names)}; got {target!r}")
+    targets = spec.names if target is None else (target,)
     starts = _check_count("starts", starts, low=1)
     steps = _check_count("steps", steps, low=0)
     seed = _check_count("seed", seed)
@@ -222,7 +231,7 @@ def falsify(
     reference = paper_reference() if reference is None else reference
     t1 = check_horizon(t1)
     options.check(t1)
-    x0, s0, lo, hi, init_how = _initial_points(init, box, names, starts, seed)
+    x0, s0, lo, hi, init_how = _initial_points(init, box, names, starts, seed, target)
     starts = x0.shape[0]
     controller.init(plant, reference)
     ts = jnp.asarray(metric_grid(t1, options.metric_dt))
@@ -234,10 +243,10 @@ def falsify(
         p, c = configure(plant, controller, addrs, theta)
         _, em, code, _ = rollout(p, c, reference, t1, None, ts, options)
         sm = surrogate_margins(spec, ts, em, code, steady)
-        j = jnp.min(jnp.stack([sm[k] for k in spec.names]))
+        j = jnp.min(jnp.stack([sm[k] for k in targets]))
         exact = spec.margins(compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady,
                                              transient_end=transient_end), code)
-        return j, (jnp.min(jnp.stack([exact[k] for k in spec.names])), code)
+        return j, (jnp.min(jnp.stack([exact[k] for k in targets])), code)
 
     opt = optax.adam(learning_rate)
 
@@ -251,6 +260,7 @@ def falsify(
         s_new = jnp.clip(optax.apply_updates(s, updates), 0.0, 1.0)  # the projection onto the box
         return s_new, state, j, exact, code
 
+    label = "smallest margin" if target is None else f"margin {target}"
     s = jnp.asarray(s0)
     state = jax.vmap(opt.init)(s)
     active = jnp.ones(starts, dtype=bool)
@@ -268,7 +278,7 @@ def falsify(
         hist["params"].append(lo + s_prev * (hi - lo))
         hist["wall_s"].append(time.perf_counter() - t_start)
         if log is not None:
-            log(f"falsify iter {it:3d}  smallest exact margin {exact.min():.4g}  surrogate {j.min():.4g}  "
+            log(f"falsify iter {it:3d}  {label} exact {exact.min():.4g}  surrogate {j.min():.4g}  "
                 f"failed {int((code != 0).sum())}/{starts}  ({hist['wall_s'][-1]:.0f} s)")
     history = {k: np.stack(v) for k, v in hist.items()}
     grad_wall = float(history["wall_s"][-1])
@@ -277,10 +287,12 @@ def falsify(
     p_w, c_w = configure(plant, controller, addrs, [float(v) for v in theta_w])
     sim = simulate(p_w, c_w, reference, t1, options=options)
     m_w = {k: float(v) for k, v in spec.margins(sim.metrics, sim.result).items()}
+    target_w = min(m_w[k] for k in targets)
     worst = {
         "params": {n: float(v) for n, v in zip(names, theta_w, strict=True)},
         "margins": m_w,
         "smallest_margin": min(m_w.values()),
+        "target_margin": target_w,
         "violated": min(m_w.values()) < 0.0,
         "result": int(sim.result),
         "metrics": dict(sim.metrics),
@@ -289,8 +301,9 @@ def falsify(
     }
     best_so_far = np.minimum.accumulate(history["exact"].min(axis=1))
     comparison = {
+        "target": label,
         "start_worst_margin": float(history["exact"][0].min()),
-        "gradient_worst_margin": worst["smallest_margin"],
+        "gradient_worst_margin": target_w,
         "gradient_rollouts": int(starts * (steps + 1)),
         "gradient_rollouts_note": "each with a backward pass (value_and_grad)",
         "gradient_wall_s_including_compile": grad_wall,
@@ -303,7 +316,7 @@ def falsify(
         res = sweep(plant, controller, draws, reference, t1, options=options, chunk_size=chunk_size,
                     with_margins=False)
         mr = spec.margins(res.metrics, res.result)
-        small = np.asarray(jnp.min(jnp.stack([mr[k] for k in spec.names]), axis=0))
+        small = np.asarray(jnp.min(jnp.stack([mr[k] for k in targets]), axis=0))
         i_r = int(np.argmin(small))
         rnd = {
             "n": n_rand,
@@ -316,7 +329,7 @@ def falsify(
             "wall_s_including_compile": float(res.meta["wall_time_s"]),
             "first_chunk_s_including_compile": float(res.meta["first_chunk_s_including_compile"]),
         }
-        g_w, r_w = worst["smallest_margin"], rnd["worst_margin"]
+        g_w, r_w = target_w, rnd["worst_margin"]
         beat = np.nonzero(best_so_far <= r_w)[0]
         reach = np.nonzero(rnd["best_so_far"] <= g_w)[0]
         comparison.update(
@@ -338,5 +351,6 @@ def falsify(
         "steps": steps,
         "starts": starts,
         "seed": seed,
+        "target": label,
     }
     return FalsificationResult(names, box, spec, history, worst, sim, rnd, comparison, meta)

@@ -243,9 +243,14 @@ class ScenarioCertificate:
     def violated(self) -> np.ndarray:
         return self.smallest < 0.0
 
-    def worst_indices(self, k: int) -> np.ndarray:
-        """Indices of the `k` samples with the smallest margins, worst first."""
-        return np.argsort(self.smallest, kind="stable")[: int(k)]
+    def worst_indices(self, k: int, condition: str | None = None) -> np.ndarray:
+        """Indices of the `k` samples with the smallest margins, worst first (ties
+        broken by `worst_order`); by one condition's margin with `condition`."""
+        if condition is None:
+            return worst_order(self.margins, self.spec.names)[: int(k)]
+        if condition not in self.margins:
+            raise ValueError(f"unknown condition {condition!r}; known: {list(self.margins)}")
+        return np.argsort(self.margins[condition], kind="stable")[: int(k)]
 
     def record(self, i: int) -> dict:
         """Sample `i` as a record: parameters, margins, smallest margin, metrics, result."""
@@ -281,6 +286,15 @@ class ScenarioCertificate:
         if n_bad:
             clean["notes"].append(f"{n_bad} non-finite value(s) (metrics of failed runs: inf) written as null")
         return clean
+
+
+def worst_order(margins: dict, names) -> np.ndarray:
+    """Sample indices, worst first: by the smallest margin, ties broken by the next
+    smallest and so on. A condition that binds equally for every sample (e.g. a peak
+    `|u|` at `t = 0`, fixed by the controller and the initial error alone) then does
+    not hide which plant is worst on the others."""
+    m = np.sort(np.stack([np.asarray(margins[k], dtype=np.float64) for k in names]), axis=0)
+    return np.lexsort(m[::-1])
 
 
 def _record(i, params, margins, smallest, metrics, result) -> dict:
@@ -425,7 +439,7 @@ def scenario_certificate(
     smallest_s = smallest_all[:n]
     k = int(np.sum(smallest_s < 0.0))
     text, eps_k, met = statement(n, k, epsilon, beta)
-    worst_i = int(np.argmin(smallest_s))
+    worst_i = int(worst_order(margins_s, spec.names)[0])
     worst = _record(worst_i, params_s, margins_s, smallest_s, metrics_s, result_s)
     nominal = _record(n, res.params, margins_all, smallest_all, res.metrics, res.result)
     del nominal["index"]

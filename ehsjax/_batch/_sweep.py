@@ -14,6 +14,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._certificate import margins_of
+from .._core._json import json_ready
 from .._core._metrics import METRIC_NAMES, compute_metrics
 from .._core._reference import paper_reference
 from .._core._results import RESULT_CODES
@@ -56,7 +57,10 @@ class SweepResult:
         arrays.update({k: v for k, v in self.metrics.items()})
         arrays.update({f"margin_{k}": v for k, v in self.margins.items()})
         arrays["result"] = self.result
-        arrays["meta"] = np.asarray(json.dumps(self.meta, default=float))
+        meta, non_finite = json_ready(self.meta)
+        if non_finite:
+            meta["notes"] = f"non-finite values written as null: {', '.join(non_finite)}"
+        arrays["meta"] = np.asarray(json.dumps(meta, allow_nan=False))
         with open(path, "wb") as f:
             np.savez(f, **arrays)
 

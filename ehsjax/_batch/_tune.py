@@ -18,8 +18,8 @@ import numpy as np
 import optax
 
 from .._certificate import margins_of
-from .._core._validate import check_integer, check_real
 from .._core._reference import paper_reference
+from .._core._validate import check_integer, check_real
 from .._loop._continuous import rollout
 from .._loop._options import Bounds, Options, check_horizon, metric_grid
 from ._params import configure, resolve
@@ -200,8 +200,8 @@ def tune(
     w0 = to_unconstrained(inits, lows)
     tr0, ef0, ch0, _, ceil0, ok0 = jax.jit(jax.vmap(evaluate))(w0)
     if not bool(ok0[0]):
-        raise ValueError("the initial gains give a rollout that does not finish (diverges or exhausts the step budget); "
-                         "tuning needs a working starting point")
+        raise ValueError("the initial gains give a rollout that does not finish (diverges or exhausts the step "
+                         "budget); tuning needs a working starting point")
     norms = (float(tr0[0]), max(float(ef0[0]), 1e-300), max(float(ch0[0]), 1e-300),
              max(abs(float(ceil0[0])), 1e-300))
 

@@ -135,7 +135,8 @@ class SineSumReference(eqx.Module):
         """Read a reference file (see `from_dict`); every error names the file."""
         p = Path(path)
         if not p.is_file():
-            raise ValueError(f"reference file {str(path)!r} does not exist" + (" (it is a folder)" if p.is_dir() else ""))
+            what = "is a folder, not a file" if p.is_dir() else "does not exist"
+            raise ValueError(f"reference file {str(path)!r} {what}")
         try:
             d = json.loads(p.read_bytes().decode("utf-8"))
         except UnicodeDecodeError:

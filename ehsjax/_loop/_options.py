@@ -67,9 +67,10 @@ class Solver(eqx.Module):
         if self.max_steps is not None:
             return self.max_steps
         if self.adaptive:
-            # The EHS loops take about 5e3 (PID) to 1.2e5 (BSC) steps per simulated
-            # second at the default tolerances; twice the worst, plus a floor.
-            return int(250_000 * t1) + 50_000
+            # The BSC's first 10 ms alone take up to 1.8e5 steps (Tsit5) / 1.3e5 (Dopri8)
+            # at the default tolerances, whatever the horizon; afterwards the loops take
+            # 5e3 to 6e4 steps per simulated second. Twice the transient, plus 2.5e5/s.
+            return int(250_000 * t1) + 400_000
         return int(math.ceil(t1 / self.dt)) + 16
 
     def describe(self) -> dict:

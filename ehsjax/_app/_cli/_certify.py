@@ -34,7 +34,7 @@ _ONLY_SCENARIO = {"epsilon": "--epsilon", "beta": "--beta", "spread": "--spread"
                   "seed": "--seed", "t1": "--t1", "samples": "--samples", "e_max": "--e-max", "u_max": "--u-max",
                   "rms_max": "--rms-max", "plot": "--plot", "chunk_size": "--chunk-size",
                   "falsify_starts": "--falsify-starts", "falsify_steps": "--falsify-steps", "solver": "--solver",
-                  "rtol": "--rtol", "atol": "--atol", "dt": "--dt"}
+                  "rtol": "--rtol", "atol": "--atol", "dt": "--dt", "falsify_target": "--falsify-target"}
 
 
 def add_arguments(p):
@@ -63,6 +63,9 @@ def add_arguments(p):
     g.add_argument("--falsify", action="store_true", help="then search the box for a worse plant by gradient")
     g.add_argument("--falsify-starts", type=int, default=None, help="starts of the falsifier (default 4)")
     g.add_argument("--falsify-steps", type=int, default=None, help="iterations of the falsifier (default 10)")
+    g.add_argument("--falsify-target", default=None,
+                   help="margin the falsifier drives down: one of stable, max_abs_error_steady, max_abs_u, "
+                        "rms_error_steady (default: the smallest of them)")
     g.add_argument("--plot", default=None,
                    help="PNG of the margin distribution (with --falsify also PLOT-falsification.png)")
 
@@ -78,7 +81,7 @@ def run(args) -> int:
         raise CLIError("--falsify needs --scenario")
     extra = _given(args, _ONLY_SCENARIO)
     if extra:
-        raise CLIError(f"{', '.join(extra)} only apply with --scenario")
+        raise CLIError(f"{', '.join(extra)}: scenario option(s), not used without --scenario")
     if not args.controller.startswith("proposed"):
         raise CLIError(f"the certificate (72) is for the proposed controller; got --controller {args.controller!r}")
     lambda0 = 0.5 if args.lambda0 is None else args.lambda0
@@ -108,9 +111,9 @@ def _run_scenario(args) -> int:
     # Every input and output path is checked here, before anything is compiled.
     extra = _given(args, _ONLY_72)
     if extra:
-        raise CLIError(f"{', '.join(extra)} only apply to the (72) certificate, not with --scenario")
-    if not args.falsify and (args.falsify_starts is not None or args.falsify_steps is not None):
-        raise CLIError("--falsify-starts and --falsify-steps need --falsify")
+        raise CLIError(f"{', '.join(extra)}: option(s) of the (72) certificate, not used with --scenario")
+    if not args.falsify and any(v is not None for v in (args.falsify_starts, args.falsify_steps, args.falsify_target)):
+        raise CLIError("--falsify-starts, --falsify-steps and --falsify-target need --falsify")
     a = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in SCENARIO_DEFAULTS.items()}
     if args.json:
         check_output_path(args.json, ".json", "--json")
@@ -120,6 +123,8 @@ def _run_scenario(args) -> int:
             check_output_path(_falsification_plot_path(args.plot), ".png", "--plot (falsification figure)")
     spec = Spec(DEFAULT_E_MAX if args.e_max is None else args.e_max,
                 DEFAULT_U_MAX if args.u_max is None else args.u_max, args.rms_max)
+    if args.falsify_target is not None and args.falsify_target not in spec.names:
+        raise CLIError(f"--falsify-target must be one of {list(spec.names)}; got {args.falsify_target!r}")
     t1 = check_horizon(a["t1"])
     names = tuple(n.strip() for n in a["params"].split(",") if n.strip())
     if not names:
@@ -154,35 +159,46 @@ def _run_scenario(args) -> int:
     nm = cert.nominal
     print(f"nominal plant: smallest margin {nm['smallest_margin']:.4g} (result {nm['result']})")
     print(f"({how(meta)}; {meta['wall_time_s']:.1f} s wall for {meta['n_configs']} runs incl. compile)")
-    fals = None
-    if args.falsify:
-        fals = falsify(plant, controller, spec, init=cert, starts=a["falsify_starts"], steps=a["falsify_steps"],
-                       seed=a["seed"], reference=ref, t1=t1, options=options, chunk_size=a["chunk_size"], log=print)
-        c = fals.comparison
-        fw = fals.worst
-        print(f"falsification: worst smallest margin {fw['smallest_margin']:.4g} (simulate, result {fw['result']}) "
-              f"from {c['start_worst_margin']:.4g} at the starts, in {c['gradient_rollouts']} rollouts + gradients, "
-              f"{c['gradient_wall_s_including_compile']:.0f} s; random: {c['random_worst_margin']:.4g} "
-              f"in {c['random_rollouts']} rollouts, {c['random_wall_s_including_compile']:.0f} s")
-        print("  worst found: " + ", ".join(f"{k} = {v:.4g}" for k, v in fw["params"].items()))
-    if args.plot:
-        from .._plot import fig_falsification, fig_scenario
-
-        write_figure(args.plot, fig_scenario(cert))
-        print(f"wrote {args.plot}")
-        if fals is not None:
-            write_figure(_falsification_plot_path(args.plot), fig_falsification(fals))
-            print(f"wrote {_falsification_plot_path(args.plot)}")
+    doc = None
     if args.json:
+        # Written now, and again with the falsification: a long search never costs the certificate.
         doc = cert.to_dict()
         doc["how"].update(preset=args.preset, controller_preset=args.controller,
                           plant_model=args.plant_model or "default for the controller")
         doc.update(preset=args.preset, controller=args.controller, gains=controller.gains(), box_spread=a["spread"])
-        if fals is not None:
-            doc["falsification"] = fals.to_dict()
-        doc, n_bad = strict_json(doc)
-        if n_bad:
-            doc.setdefault("notes", []).append(f"{n_bad} further non-finite value(s) written as null")
-        write_json(args.json, doc)
+        _write_strict(args.json, doc)
         print(f"wrote {args.json}")
+    if args.plot:
+        from .._plot import fig_scenario
+
+        write_figure(args.plot, fig_scenario(cert))
+        print(f"wrote {args.plot}")
+    fals = None
+    if args.falsify:
+        fals = falsify(plant, controller, spec, init=cert, target=args.falsify_target, starts=a["falsify_starts"],
+                       steps=a["falsify_steps"], seed=a["seed"], reference=ref, t1=t1, options=options,
+                       chunk_size=a["chunk_size"], log=print)
+        c = fals.comparison
+        fw = fals.worst
+        print(f"falsification: worst {c['target']} {fw['target_margin']:.4g} (simulate, result {fw['result']}) "
+              f"from {c['start_worst_margin']:.4g} at the starts, in {c['gradient_rollouts']} rollouts + gradients, "
+              f"{c['gradient_wall_s_including_compile']:.0f} s; random: {c['random_worst_margin']:.4g} "
+              f"in {c['random_rollouts']} rollouts, {c['random_wall_s_including_compile']:.0f} s")
+        print("  worst found: " + ", ".join(f"{k} = {v:.4g}" for k, v in fw["params"].items()))
+    if args.plot and fals is not None:
+        from .._plot import fig_falsification
+
+        write_figure(_falsification_plot_path(args.plot), fig_falsification(fals))
+        print(f"wrote {_falsification_plot_path(args.plot)}")
+    if doc is not None and fals is not None:
+        doc["falsification"] = fals.to_dict()
+        _write_strict(args.json, doc)
+        print(f"wrote {args.json} (with the falsification)")
     return 0
+
+
+def _write_strict(path, doc):
+    doc, n_bad = strict_json(doc)
+    if n_bad:
+        doc.setdefault("notes", []).append(f"{n_bad} further non-finite value(s) written as null")
+    write_json(path, doc)

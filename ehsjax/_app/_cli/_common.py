@@ -3,8 +3,6 @@ the checks every command runs before it computes (inputs, memory, expected time)
 
 from __future__ import annotations
 
-import math
-
 import jax
 import numpy as np
 
@@ -16,24 +14,27 @@ from ..._plant import PRESETS
 from .._inputs import apply_gains, load_gains, load_plant_overrides, load_reference
 from .._io import CLIError
 
-__all__ = ["CLIError", "add_common", "add_solver", "add_yes", "check_count", "check_memory", "check_run_time",
-           "check_seed", "fmt", "how", "options_from", "setup", "solver_from"]
+__all__ = ["CLIError", "add_common", "add_solver", "add_yes", "build_plant", "check_count", "check_memory",
+           "check_reference_fits", "check_run_time", "check_seed", "check_t1", "fmt", "how", "options_from", "setup",
+           "solver_from", "state_size"]
 
 # The most memory a command may plan to hold in saved arrays (metric grid, saved
 # trajectory, the signals of one batched chunk) before it refuses to start.
 MAX_SAVED_BYTES = 2 * 2**30
 
 # Measured cost of a batched run on this project's CPU machine (2 shared cores, JAX 0.10.2,
-# default solver, paper preset): `ehsjax.sweep` of one chunk of 8 configurations (+-10%
-# around the default Kp / kappa1), timed on a second call (compiled), t1 = 2 s (the sweep
-# default): PID 3.94 s wall = 0.25 s per configuration per simulated second (median 1.4e4
-# steps); proposed-revised 31.7 s = 1.98 s per configuration per simulated second (1.35e5
-# steps; its step rate grows over the first second: 0.35 at t1 = 0.5 s, 1.16 at 1 s).
-# The BSC's cost is its violent first 10 ms (1.8e5 steps): 5.3 s per configuration
-# (4 configurations, t1 = 0.2 s, 21.2 s wall), counted as a fixed cost per configuration.
+# paper preset): `ehsjax.sweep` of one chunk of 8 configurations (+-10% around the default
+# Kp / kappa1) at t1 = 2 s (the sweep default), timed on a second call (compiled).
+# With the default solver of this tree (Dopri8, rtol = atol = 1e-9 on scaled states):
+# PID 4.67 s wall = 0.29 s per configuration per simulated second (median 4.0e3 steps),
+# compile 16 s; proposed-revised 6.66 s = 0.42 s per configuration per simulated second
+# (1.9e4 steps), compile 14 s. (With the previous default, Tsit5 rtol 1e-9 / atol 1e-11:
+# 0.25 and 1.98.) The BSC's cost is its violent first 10 ms (1.3e5 steps): 5.3 s per
+# configuration (4 configurations, t1 = 0.2 s, 21.2 s wall), a fixed cost per configuration.
 # Controllers not measured are costed as proposed-revised, the dearest measured rate.
 # Entries: (fixed s per configuration, s per configuration per simulated second, compile s).
-RUN_COST = {"pid": (0.0, 0.25, 9.0), "proposed-revised": (0.0, 2.0, 19.0), "bsc": (5.3, 0.25, 30.0)}
+# Remeasure when the default solver changes.
+RUN_COST = {"pid": (0.0, 0.29, 16.0), "proposed-revised": (0.0, 0.42, 14.0), "bsc": (5.3, 0.29, 14.0)}
 # A batched run expected to take longer than this needs `--yes`.
 MAX_RUN_S_WITHOUT_YES = 600.0
 

@@ -8,8 +8,19 @@ from ..._batch._montecarlo import MC_PARAMETERS, check_montecarlo, montecarlo, p
 from .._io import atomic_write, check_output_path, write_figure, write_json
 from .._progress import progress_bar
 from .._tables import format_montecarlo
-from ._common import (CLIError, add_common, add_solver, add_yes, check_count, check_memory, check_run_time, check_seed,
-                      check_t1, options_from, setup)
+from ._common import (
+    CLIError,
+    add_common,
+    add_solver,
+    add_yes,
+    check_count,
+    check_memory,
+    check_run_time,
+    check_seed,
+    check_t1,
+    options_from,
+    setup,
+)
 
 HELP = "robustness: plant parameters uniform in +-spread, batched runs, quantiles"
 

@@ -8,7 +8,16 @@ from .._inputs import load_gains, load_plant_overrides, load_reference
 from .._io import check_output_folder
 from .._reproduce import DEFAULT_T1, REPRODUCE_CONTROLLERS, SAVE_DT, prepare_reproduce, run_reproduce
 from .._tables import format_reproduce
-from ._common import add_common, add_solver, build_plant, check_memory, check_reference_fits, check_t1, options_from, state_size
+from ._common import (
+    add_common,
+    add_solver,
+    build_plant,
+    check_memory,
+    check_reference_fits,
+    check_t1,
+    options_from,
+    state_size,
+)
 
 HELP = "Section 5: PID, BSC and the proposed controller, metrics and figures"
 

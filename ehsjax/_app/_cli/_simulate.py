@@ -9,7 +9,7 @@ import numpy as np
 from ..._core._results import RESULT_CODES
 from ..._loop._analysis import estimation_errors, true_terms_along
 from ..._loop._continuous import simulate
-from .._io import atomic_write, check_output_path
+from .._io import atomic_write, check_output_path, json_ready
 from ._common import add_common, add_solver, check_memory, check_t1, fmt, how, options_from, setup, state_size
 
 HELP = "simulate one closed loop and save it as .npz"
@@ -35,7 +35,11 @@ def _arrays(plant, controller, sim, meta):
         if plant.order >= 3:
             arrays.update(f2_true=tr["f_true"][:, 1], f3_true=tr["f_true"][:, 2])
         meta["max_abs_estimation_error_steady"] = estimation_errors(plant, controller, sim, meta["steady_window"])
-    arrays["meta"] = np.asarray(json.dumps(meta, default=float))
+    # Strict JSON (no NaN/Infinity: a failed run's inf metrics are null, listed in "notes").
+    clean, bad = json_ready(meta)
+    if bad:
+        clean["notes"] = [f"{len(bad)} non-finite value(s) written as null: {', '.join(bad)}"]
+    arrays["meta"] = np.asarray(json.dumps(clean, allow_nan=False))
     return arrays
 
 
@@ -61,7 +65,8 @@ def run(args) -> int:
         unit = " V" if k == "max_abs_u" else ("" if k == "success" else " m")
         print(f"  {k:26s} {fmt(v)}{unit}")
     if "max_abs_estimation_error_steady" in meta:
-        print(f"  {'max |x_k - xhat_k| steady':26s} " + ", ".join(fmt(v) for v in meta["max_abs_estimation_error_steady"]))
+        est = meta["max_abs_estimation_error_steady"]
+        print(f"  {'max |x_k - xhat_k| steady':26s} " + ", ".join(fmt(v) for v in est))
     print(f"  ({how(meta)}; {sim.stats['num_steps']} steps)")
     print(f"wrote {args.out}")
     return 0

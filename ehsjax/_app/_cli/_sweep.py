@@ -12,8 +12,19 @@ from ..._core._metrics import METRIC_NAMES
 from ..._core._results import RESULT_CODES
 from .._io import atomic_write, check_output_path, write_figure
 from .._progress import progress_bar
-from ._common import (CLIError, add_common, add_solver, add_yes, check_count, check_memory, check_run_time, check_seed,
-                      check_t1, options_from, setup)
+from ._common import (
+    CLIError,
+    add_common,
+    add_solver,
+    add_yes,
+    check_count,
+    check_memory,
+    check_run_time,
+    check_seed,
+    check_t1,
+    options_from,
+    setup,
+)
 
 HELP = "batched gain / parameter sweep in one compiled call"
 

@@ -13,7 +13,17 @@ from ..._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, lower_bou
 from ..._certificate import certify
 from .._io import check_output_path, write_figure, write_json
 from .._tables import format_evaluation
-from ._common import CLIError, add_common, add_solver, check_count, check_memory, check_seed, check_t1, options_from, setup
+from ._common import (
+    CLIError,
+    add_common,
+    add_solver,
+    check_count,
+    check_memory,
+    check_seed,
+    check_t1,
+    options_from,
+    setup,
+)
 
 HELP = "gradient-based gain tuning through the rollout, against (72)"
 
@@ -61,7 +71,8 @@ def run(args) -> int:
     check_seed(args.seed)
     if not (math.isfinite(args.lr) and args.lr > 0):
         raise CLIError(f"--lr (the Adam learning rate on log-gains) must be a finite number > 0; got {args.lr!r}")
-    for flag, v in (("--w-effort", args.w_effort), ("--w-chattering", args.w_chattering), ("--w-margin", args.w_margin)):
+    weights_given = {"--w-effort": args.w_effort, "--w-chattering": args.w_chattering, "--w-margin": args.w_margin}
+    for flag, v in weights_given.items():
         if not (math.isfinite(v) and v >= 0):
             raise CLIError(f"{flag} must be a finite number >= 0; got {v!r}")
     t1 = check_t1(args.t1)
