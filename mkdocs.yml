@@ -36,6 +36,7 @@ nav:
   - Stability certificate: certificate.md
   - Sweeps and tuning: sweeps-and-tuning.md
   - Beyond the paper: beyond-the-paper.md
+  - ADRC baseline: adrc.md
   - Benchmarks: benchmarks.md
   - Notebooks:
       - Reproducing Section 5: notebooks/01_reproduce_paper.ipynb

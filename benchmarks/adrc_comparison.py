@@ -279,11 +279,15 @@ def monte_carlo(plant, c, cfg, options) -> dict:
     wall = time.perf_counter() - t0
     ok = mc.sweep.result == 0
     err = mc.sweep.metrics["max_abs_error_steady"]
+    base = plant.parameters()
+    failed = [{"index": int(i), "result": int(mc.sweep.result[i]),
+               "relative_to_nominal": {k: float(v[i]) / base[k] for k, v in mc.sweep.params.items()}}
+              for i in np.nonzero(~ok)[0]]
     return {"table": mc.table, "fraction_stable": float(ok.mean()),
             "median_max_abs_error_steady_m": float(np.median(err[ok])) if ok.any() else None,
             "worst_max_abs_error_steady_m": float(np.max(err[ok])) if ok.any() else None,
             "worst_including_failures_m": float(np.max(err)),
-            "box": mc.sweep.meta.get("montecarlo_box"), "wall_s_including_compile": wall,
+            "failed_samples": failed, "box": mc.sweep.meta.get("montecarlo_box"), "wall_s_including_compile": wall,
             "num_steps_per_config": mc.sweep.meta.get("num_steps_per_config")}
 
 
