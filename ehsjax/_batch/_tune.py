@@ -144,7 +144,8 @@ def tune(
     Adam (optax) on the unconstrained parameters `w` with `gain = bound + exp(w)`,
     global-norm gradient clipping at 1 and skipping of non-finite updates
     (`optax.apply_if_finite`): a rollout that diverges gives a non-finite cost and
-    its step is rejected (and counted). `starts` initial guesses (the controller's
+    its step is rejected (and counted), and that start backs off halfway towards its
+    best point so far. `starts` initial guesses (the controller's
     gains, then seeded perturbations within `+-spread`) are tuned at once by
     `vmap`. The best iterate (lowest cost, finite) of each start is kept.
 
@@ -257,6 +258,13 @@ def tune(
         improved = np.isfinite(j) & (j < best_j)
         best_j = np.where(improved, j, best_j)
         best_w[improved] = w_prev[improved]
+        if not good.all():
+            # A rollout that failed at w_prev (diverged, budget exhausted, non-finite
+            # gradient): back off halfway to the best point of that start, instead of
+            # retrying the same failing point at every later iteration.
+            w_np = np.asarray(w).copy()
+            w_np[~good] = best_w[~good] + 0.5 * (w_prev[~good] - best_w[~good])
+            w = jnp.asarray(w_np)
         hist["cost"].append(j)
         hist["rms_error_steady"].append(rms)
         hist["observer_margin_ceiling"].append(ceiling)
