@@ -6,8 +6,25 @@ Figures are in `ehsjax.plot`.
 """
 
 import importlib.metadata as _metadata
+import os as _os
 
-import jax as _jax
+
+def _use_every_core() -> None:
+    # Sweeps split each chunk over the local devices (pmap of vmapped shares); on a CPU,
+    # one XLA host device per core lets them run at once. Set before JAX starts its
+    # CPU backend; EHSJAX_HOST_DEVICES=1 (or an explicit XLA flag) keeps one device.
+    flags = _os.environ.get("XLA_FLAGS", "")
+    if "xla_force_host_platform_device_count" in flags:
+        return
+    n = _os.environ.get("EHSJAX_HOST_DEVICES")
+    n = int(n) if n and n.isdigit() else min(_os.cpu_count() or 1, 8)
+    if n > 1:
+        _os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+
+
+_use_every_core()
+
+import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 

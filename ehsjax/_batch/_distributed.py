@@ -46,7 +46,8 @@ def sweep_distributed(plant, controller, params: dict, reference=None, t1: float
     """`sweep` split across the processes of a `jax.distributed` run.
 
     Process `i` of `P` runs `process_share(n, i, P)` of the configurations on its
-    local devices; metrics, result codes and steps are gathered with
+    first local device (the processes are the parallelism: start one per core or
+    per machine); metrics, result codes and steps are gathered with
     `multihost_utils.process_allgather`, so every process returns the same
     [`SweepResult`][ehsjax.SweepResult] as a one-process `sweep` (same numbers;
     `meta` records the processes). With one process it is `sweep`.
@@ -64,7 +65,7 @@ def sweep_distributed(plant, controller, params: dict, reference=None, t1: float
         raise ValueError(f"{n} configurations cannot be shared by {P} processes; give at least one each")
     share = process_share(n, i, P)
     local = sweep(plant, controller, {k: v[share] for k, v in cols.items()}, reference, t1, options=options,
-                  chunk_size=chunk_size, devices=jax.local_devices(), progress=progress, with_margins=False)
+                  chunk_size=chunk_size, devices=jax.local_devices()[:1], progress=progress, with_margins=False)
     sizes = [process_share(n, j, P).stop - process_share(n, j, P).start for j in range(P)]
     n_max = max(sizes)
 

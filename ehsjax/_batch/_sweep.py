@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import functools
 import json
 import math
 import time
@@ -11,7 +12,6 @@ import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from .._certificate import margins_of
 from .._core._json import json_ready
@@ -20,6 +20,8 @@ from .._core._reference import paper_reference
 from .._core._results import RESULT_CODES
 from .._loop._continuous import rollout
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
+from ._checkpoint import Checkpoint
+from ._checkpoint import fingerprint as _fingerprint
 from ._params import MAX_CONFIGS, configure, resolve, validate_values
 
 MAX_CHUNK_BYTES = 4 * 2**30
@@ -36,6 +38,7 @@ class SweepResult:
     result: np.ndarray
     margins: dict[str, np.ndarray]
     meta: dict
+    num_steps: np.ndarray | None = None  # solver steps per configuration
 
     @property
     def n(self) -> int:
@@ -57,6 +60,8 @@ class SweepResult:
         arrays.update({k: v for k, v in self.metrics.items()})
         arrays.update({f"margin_{k}": v for k, v in self.margins.items()})
         arrays["result"] = self.result
+        if self.num_steps is not None:
+            arrays["num_steps"] = self.num_steps
         meta, non_finite = json_ready(self.meta)
         if non_finite:
             meta["notes"] = f"non-finite values written as null: {', '.join(non_finite)}"
@@ -66,21 +71,21 @@ class SweepResult:
 
 
 @eqx.filter_jit
-def _batched(plant, controller, reference, spec, values, t1, ts_metric, options):
+def _batched(plant, controller, reference, spec, values, horizon, ts_metric, options, t1):
+    # `horizon` (traced) is where the integration stops: `t1` for the sweep, shorter for
+    # its pilot, which so reuses the same compiled function; `t1` (static) fixes the
+    # windows and the step budget.
     steady, transient_end = options.windows(t1)
+    budget = options.solver.steps_budget(t1)
+    ts_metric = jnp.minimum(ts_metric, horizon)
 
     def one(v):
         p, c = configure(plant, controller, spec, v)
-        _, em, code, stats = rollout(p, c, reference, t1, None, ts_metric, options)
+        _, em, code, stats = rollout(p, c, reference, horizon, None, ts_metric, options, max_steps=budget)
         m = compute_metrics(ts_metric, em[:, 0], em[:, 1], code, steady=steady, transient_end=transient_end)
         return m, code, stats["num_steps"]
 
     return jax.vmap(one)(values)
-
-
-def _mesh(devices):
-    devices = list(jax.devices()) if devices is None else list(devices)
-    return Mesh(np.asarray(devices), ("batch",)), len(devices)
 
 
 def _columns(plant, controller, params):
@@ -112,9 +117,46 @@ def _chunking(n, chunk_size, n_dev, n_metric):
     return chunk, int(math.ceil(n / chunk))
 
 
-def _run_chunks(plant, controller, reference, spec, values, t1, ts_metric, options, chunk, n_chunks, sharding,
-                progress, n):
-    pad = n_chunks * chunk - len(values)
+@functools.lru_cache(maxsize=32)
+def _pmapped(n_dev):
+    # One process-wide pmapped function per device count: its compile cache is keyed
+    # on the (static) plant/controller structure and the array shapes, as `_batched`'s is.
+    return eqx.filter_pmap(_batched, in_axes=(None, None, None, None, 0, None, None, None, None))
+
+
+def _run_one_chunk(plant, controller, reference, spec, v, t1, ts_metric, options, devices, horizon):
+    """One chunk: vmapped on one device, or split over several with `pmap` of vmapped shares
+    (jit + NamedSharding runs the shares one after the other on CPU; pmap runs them at once)."""
+    n_dev = len(devices)
+    if n_dev == 1:
+        out = _batched(plant, controller, reference, tuple(spec), jax.device_put(jnp.asarray(v), devices[0]),
+                       jnp.asarray(horizon, jnp.float64), ts_metric, options, t1)
+    else:
+        vv = jnp.asarray(v).reshape((n_dev, -1) + v.shape[1:])
+        out = _pmapped(n_dev)(plant, controller, reference, tuple(spec), vv, jnp.asarray(horizon, jnp.float64),
+                              ts_metric, options, t1)
+        out = jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
+    return jax.tree_util.tree_map(np.asarray, jax.block_until_ready(out))
+
+
+def lockstep_waste(steps: np.ndarray, chunk: int) -> float:
+    """`sum over chunks (slowest member's steps x chunk size) / sum of all members' steps`:
+    how much work a vmapped adaptive solve does beyond what its members need (1 = none).
+    Members are taken in the given order; the last chunk counts its real size."""
+    steps = np.asarray(steps, dtype=np.float64)
+    total = float(np.sum(steps))
+    if total <= 0:
+        return 1.0
+    work = sum(float(np.max(steps[i:i + chunk])) * len(steps[i:i + chunk]) for i in range(0, len(steps), chunk))
+    return work / total
+
+
+def _run_chunks(plant, controller, reference, spec, values, t1, ts_metric, options, chunk, devices, progress,
+                checkpoint=None, horizon=None):
+    horizon = t1 if horizon is None else horizon
+    n = len(values)
+    n_chunks = int(math.ceil(n / chunk))
+    pad = n_chunks * chunk - n
     values_p = np.concatenate([values, np.repeat(values[-1:], pad, axis=0)]) if pad else values
     outs = []
     t_start = time.perf_counter()
@@ -122,17 +164,39 @@ def _run_chunks(plant, controller, reference, spec, values, t1, ts_metric, optio
     if progress:
         progress(0, n)
     for i in range(n_chunks):
-        v = jax.device_put(jnp.asarray(values_p[i * chunk:(i + 1) * chunk]), sharding)
-        out = _batched(plant, controller, reference, tuple(spec), v, t1, ts_metric, options)
-        outs.append(jax.tree_util.tree_map(np.asarray, jax.block_until_ready(out)))
-        if t_first is None:
-            t_first = time.perf_counter() - t_start
+        out = checkpoint.load(i) if checkpoint is not None else None
+        if out is None:
+            out = _run_one_chunk(plant, controller, reference, spec, values_p[i * chunk:(i + 1) * chunk], t1,
+                                 ts_metric, options, devices, horizon)
+            if checkpoint is not None:
+                checkpoint.save(i, out)
+            if t_first is None:
+                t_first = time.perf_counter() - t_start
+        outs.append(out)
         if progress:
             progress(min((i + 1) * chunk, n), n)
     metrics = {k: np.concatenate([o[0][k] for o in outs])[:n] for k in METRIC_NAMES}
     result = np.concatenate([o[1] for o in outs])[:n].astype(np.int32)
     steps = np.concatenate([o[2] for o in outs])[:n]
     return metrics, result, steps, time.perf_counter() - t_start, t_first
+
+
+def _pilot_order(plant, controller, reference, spec, values, t1, ts_metric, options, chunk, devices):
+    """Configurations ordered by the steps of a short pilot run (the first `PILOT_T1` s,
+    same solver), most expensive first, so that members of a chunk finish together. A
+    configuration whose pilot fails is ordered first (it is still run and flagged, never dropped)."""
+    tp = min(PILOT_T1, t1)
+    _, code, steps, _, _ = _run_chunks(plant, controller, reference, spec, values, t1, ts_metric, options, chunk,
+                                       devices, None, horizon=tp)
+    key = np.where(code != 0, np.inf, steps.astype(np.float64))
+    return np.argsort(-key, kind="stable"), steps
+
+
+# Pilot horizon [s]: measured on 256-member sweeps of the PID and proposed-revised
+# (benchmarks/step_cost.py): the steps of the first 0.1 s rank the members' full
+# 2 s costs with Spearman rho 0.99 for the PID (whose steps vary 4x across its gains)
+# at about 5% of the sweep's time.
+PILOT_T1 = 0.1
 
 
 def sweep(
@@ -147,6 +211,9 @@ def sweep(
     devices=None,
     progress=None,
     with_margins: bool = True,
+    order: str = "given",
+    checkpoint=None,
+    resume: bool = False,
 ) -> SweepResult:
     """Run every configuration in `params` (name -> equal-length arrays of values).
 
@@ -154,9 +221,24 @@ def sweep(
     parameter names (`m`, `beta`, `Ct`, ...). The closed loop is vmapped and
     compiled once; the batch is processed in chunks of `chunk_size` (memory
     bounded: about `chunk_size * t1/metric_dt * 16` bytes of saved signals), each
-    chunk split over `devices` (default: all) with a `NamedSharding` on a one-axis
-    mesh. A configuration that diverges is stopped by the solver's event and
+    chunk split over `devices` (default: all local devices; `pmap` of vmapped
+    shares). A configuration that diverges is stopped by the solver's event and
     flagged in `result`; it never changes the others' numbers.
+
+    `order="pilot"` (adaptive solvers, more than one chunk): a pilot run of the
+    first `PILOT_T1` s orders the configurations by cost so that members of a chunk
+    finish together; results come back in the given order. `meta["lockstep_waste"]`
+    reports the waste of the given order, of the order run and of the best possible
+    order (members sorted by their own steps), so the gain available is visible.
+    The default keeps the given order: measured on this package's sweeps the pilot
+    helps wide PID gain boxes (waste 2.1 -> 1.2) and costs more than it saves on
+    the backstepping loops, whose members finish within a few per cent of each other
+    on the scaled states (waste 1.004-1.08).
+
+    `checkpoint` (a folder): every finished chunk is written there atomically;
+    `resume=True` continues an interrupted run with the same configurations and
+    settings from its finished chunks (the answer is identical to an uninterrupted
+    run). The folder is removed by the caller once the final result is saved.
 
     `progress`, if given, is called as `progress(done, total)` after every chunk
     (configurations finished so far, all of them), e.g. `ehsjax.progress_bar()`.
@@ -170,12 +252,28 @@ def sweep(
     names, spec, values = _columns(plant, controller, params)
     n = len(values)
     controller.init(plant, reference)
-    mesh, n_dev = _mesh(devices)
+    devices = list(jax.local_devices()) if devices is None else list(devices)
+    n_dev = len(devices)
     ts_metric = jnp.asarray(metric_grid(t1, options.metric_dt))
     chunk, n_chunks = _chunking(n, chunk_size, n_dev, ts_metric.shape[0])
-    sharding = NamedSharding(mesh, PartitionSpec("batch"))
+    if order not in ("pilot", "given"):
+        raise ValueError(f"order must be 'pilot' or 'given'; got {order!r}")
+    use_pilot = order == "pilot" and n_chunks > 1 and options.solver.adaptive
+    t0 = time.perf_counter()
+    perm = np.arange(n)
+    if use_pilot:
+        perm, _ = _pilot_order(plant, controller, reference, spec, values, t1, ts_metric, options, chunk, devices)
+    pilot_s = time.perf_counter() - t0
+    ck = None
+    if checkpoint is not None:
+        ck = Checkpoint.open(checkpoint, _fingerprint(plant, controller, reference, spec, values, t1, options, chunk,
+                                                      perm), resume=resume)
     metrics, result, steps, wall, t_first = _run_chunks(
-        plant, controller, reference, spec, values, t1, ts_metric, options, chunk, n_chunks, sharding, progress, n)
+        plant, controller, reference, spec, values[perm], t1, ts_metric, options, chunk, devices, progress, ck)
+    inv = np.argsort(perm)
+    metrics = {k: v[inv] for k, v in metrics.items()}
+    result, steps_run = result[inv], steps
+    steps = steps[inv]
     margins = _margins(plant, controller, spec, values) if with_margins else {}
     meta = {
         "controller": controller.display_name(),
@@ -185,13 +283,19 @@ def sweep(
         "n_configs": n,
         **options.describe(t1),
         "chunk_size": chunk,
-        "devices": [str(d) for d in mesh.devices.ravel()],
-        "wall_time_s": wall,
+        "devices": [str(d) for d in devices],
+        "order": "pilot" if use_pilot else "given",
+        "pilot": {"t1": min(PILOT_T1, t1), "wall_time_s": pilot_s} if use_pilot else None,
+        "lockstep_waste": {"given_order": lockstep_waste(steps, chunk), "run_order": lockstep_waste(steps_run, chunk),
+                           "best_order": lockstep_waste(np.sort(steps)[::-1], chunk),
+                           "definition": "sum over chunks of (slowest member's steps x chunk size) / sum of steps; "
+                                         "best_order: members sorted by their own steps (no ordering does better)"},
+        "wall_time_s": wall + pilot_s,
         "first_chunk_s_including_compile": t_first,
         "result_codes": {str(k): v for k, v in RESULT_CODES.items()},
         "num_steps_per_config": {"min": int(steps.min()), "median": float(np.median(steps)), "max": int(steps.max())},
     }
-    return SweepResult({k: values[:, j] for j, k in enumerate(names)}, metrics, result, margins, meta)
+    return SweepResult({k: values[:, j] for j, k in enumerate(names)}, metrics, result, margins, meta, steps)
 
 
 def _margins(plant, controller, spec, values) -> dict[str, np.ndarray]:

@@ -92,13 +92,15 @@ def _divergence_event(bounds, p: int):
     return diffrax.Event(cond_fn)
 
 
-def rollout(plant, controller, reference, t1, ts_save, ts_metric, options: Options = DEFAULT_OPTIONS, adjoint=None):
+def rollout(plant, controller, reference, t1, ts_save, ts_metric, options: Options = DEFAULT_OPTIONS, adjoint=None,
+            max_steps: int | None = None):
     """The traceable core: integrate and return raw arrays (vmap/grad friendly).
 
     The state is integrated as one flat vector `z = y / S` (`options.solver.scaled`;
     `S` from the plant's and controller's `state_scale`). Returns `(ys_save, em,
     code, stats)` with `ys_save` the state pytree on `ts_save` (or None), `em` the
     `(e, u)` pairs on `ts_metric`, `code` the result code (`ehsjax.RESULT_CODES`).
+    `t1` may be traced when `max_steps` is given.
     """
     solver, bounds = options.solver, options.bounds
     pack = packing(plant, controller, reference, solver.scaled)
@@ -121,7 +123,7 @@ def rollout(plant, controller, reference, t1, ts_save, ts_metric, options: Optio
         saveat=diffrax.SaveAt(subs=subs),
         stepsize_controller=ctrl,
         event=_divergence_event(bounds, p) if bounds.enabled else None,
-        max_steps=solver.steps_budget(float(t1)),
+        max_steps=solver.steps_budget(float(t1)) if max_steps is None else max_steps,
         throw=False,
         adjoint=adjoint if adjoint is not None else diffrax.RecursiveCheckpointAdjoint(),
     )
