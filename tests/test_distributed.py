@@ -8,6 +8,7 @@ import socket
 import subprocess
 import sys
 
+import jax
 import numpy as np
 
 import ehsjax as ej
@@ -57,7 +58,9 @@ def test_two_processes_equal_one(tmp_path):
     assert docs[0] == docs[1]  # every process holds the whole answer
     assert docs[0]["sizes"] == [3, 2]
     plant = ej.ehs_preset("paper")
-    one = ej.sweep(plant, ej.make_controller("pid", plant), PARAMS, t1=T1, chunk_size=2, with_margins=False)
+    # the same layout as each worker: vmapped chunks of 2 on one device
+    one = ej.sweep(plant, ej.make_controller("pid", plant), PARAMS, t1=T1, chunk_size=2, with_margins=False,
+                   devices=jax.devices()[:1])
     assert docs[0]["result"] == one.result.tolist()
     for k, v in one.metrics.items():
         np.testing.assert_array_equal(np.asarray(docs[0]["metrics"][k]), v)
