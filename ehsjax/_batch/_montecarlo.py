@@ -86,7 +86,7 @@ def summarise(res: SweepResult) -> dict:
 
 def montecarlo(plant, controller, samples: int, spread: float = 0.2, seed: int = 0, t1: float = 3.0, *,
                reference=None, names=MC_PARAMETERS, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64,
-               progress=None) -> MonteCarloResult:
+               progress=None, checkpoint=None, resume: bool = False) -> MonteCarloResult:
     """Draw `samples` plants with `names` uniform in `+-spread` around `plant`'s
     values, run them all with `controller` (one batched `ehsjax.sweep`), and
     summarise: fraction stable and quantiles `QUANTILES` of the steady maximum and
@@ -98,6 +98,7 @@ def montecarlo(plant, controller, samples: int, spread: float = 0.2, seed: int =
     box = parameter_box(plant, spread, tuple(names))
     params = random_samples(box, samples, int(seed))
     res = sweep(plant, controller, params, reference, t1, options=options, chunk_size=chunk_size, progress=progress,
+                checkpoint=checkpoint, resume=resume,
                 with_margins=False)
     res.meta["montecarlo_box"] = {k: list(v) for k, v in box.items()}
     return MonteCarloResult(res, summarise(res), spread, int(seed))

@@ -3,6 +3,8 @@ the checks every command runs before it computes (inputs, memory, expected time)
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import jax
 import numpy as np
 
@@ -229,3 +231,29 @@ def how(meta) -> str:
         f"steady window [{meta['steady_window'][0]:g}, {meta['steady_window'][1]:g}] s; "
         f"transient window [0, {meta['transient_window'][1]:g}] s"
     )
+
+
+def add_resume(p):
+    p.add_argument("--resume", action="store_true",
+                   help="continue an interrupted run of the same --out from its finished chunks (kept in OUT.chunks/)")
+
+
+def checkpoint_for(args) -> Path:
+    """The folder of finished chunks of `--out` (`OUT.chunks`), checked before computing."""
+    folder = Path(str(args.out) + ".chunks")
+    if folder.exists() and not folder.is_dir():
+        raise CLIError(f"{str(folder)!r} exists and is not a folder; remove it")
+    if folder.exists() and not args.resume:
+        raise CLIError(f"an interrupted run of {str(args.out)!r} left its finished chunks in {str(folder)!r}; "
+                       "continue it with --resume, or remove that folder to start again")
+    if args.resume and folder.exists():
+        n = len(list(folder.glob("chunk_*.npz")))
+        print(f"resuming from {n} finished chunk(s) in {folder}/")
+    return folder
+
+
+def finish_checkpoint(folder: Path) -> None:
+    """The final file is written: the chunks are no longer needed."""
+    import shutil
+
+    shutil.rmtree(folder, ignore_errors=True)

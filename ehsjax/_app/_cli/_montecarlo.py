@@ -11,6 +11,7 @@ from .._tables import format_montecarlo
 from ._common import (
     CLIError,
     add_common,
+    add_resume,
     add_solver,
     add_yes,
     check_count,
@@ -18,6 +19,8 @@ from ._common import (
     check_run_time,
     check_seed,
     check_t1,
+    checkpoint_for,
+    finish_checkpoint,
     options_from,
     setup,
 )
@@ -34,6 +37,7 @@ def add_arguments(p):
     p.add_argument("--t1", type=float, default=3.0, help="horizon [s] (default 3)")
     p.add_argument("--params", default=",".join(MC_PARAMETERS), help="comma-separated plant parameters to draw")
     p.add_argument("--chunk-size", type=int, default=64)
+    add_resume(p)
     p.add_argument("--out", required=True, help="FILE.npz (per-sample parameters, metrics, result codes, meta)")
     p.add_argument("--plot", default=None, help="histogram PNG")
     p.add_argument("--json", default=None, help="the summary table as JSON")
@@ -78,11 +82,13 @@ def run(args) -> int:
     check_run_time(args, args.controller, samples, t1, "montecarlo")
     print(f"ehsjax montecarlo: {controller.display_name()!r} on preset {args.preset!r}, {samples} plants, "
           f"+-{100 * spread:g}% uniform on {list(names)}, seed {args.seed}, t1 = {t1:g} s")
+    folder = checkpoint_for(args)
     mc = montecarlo(plant, controller, samples, spread, args.seed, t1, reference=ref, names=names,
                     options=options_from(args), chunk_size=args.chunk_size,
-                    progress=progress_bar("montecarlo"))
+                    progress=progress_bar("montecarlo"), checkpoint=folder, resume=args.resume)
     mc.sweep.meta.update(preset=args.preset, controller_preset=args.controller)
     atomic_write(args.out, mc.save, ".npz")
+    finish_checkpoint(folder)
     print(format_montecarlo(mc.table))
     m = mc.sweep.meta
     print(f"(solver {m['solver']}; steady window {m['steady_window']}; metrics on a {m['metric_dt']:g} s grid; "

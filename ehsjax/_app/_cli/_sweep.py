@@ -15,6 +15,7 @@ from .._progress import progress_bar
 from ._common import (
     CLIError,
     add_common,
+    add_resume,
     add_solver,
     add_yes,
     check_count,
@@ -22,6 +23,8 @@ from ._common import (
     check_run_time,
     check_seed,
     check_t1,
+    checkpoint_for,
+    finish_checkpoint,
     options_from,
     setup,
 )
@@ -38,6 +41,7 @@ def add_arguments(p):
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--t1", type=float, default=2.0)
     p.add_argument("--chunk-size", type=int, default=64)
+    add_resume(p)
     p.add_argument("--metric", default="rms_error_steady", help="metric to rank by")
     p.add_argument("--top", type=int, default=5)
     p.add_argument("--out", required=True)
@@ -113,11 +117,13 @@ def run(args) -> int:
     names, n, make_values = _params(args, plant, controller)
     check_memory(t1, options, batch=min(args.chunk_size, n), what="--t1", fix="shorten --t1 or lower --chunk-size")
     check_run_time(args, args.controller, n, t1, "sweep")
+    folder = checkpoint_for(args)
     params = make_values()
     res = sweep(plant, controller, params, ref, t1, options=options, chunk_size=args.chunk_size,
-                progress=progress_bar("sweep"))
+                progress=progress_bar("sweep"), checkpoint=folder, resume=args.resume)
     res.meta["preset"] = args.preset
     atomic_write(args.out, res.save, ".npz")
+    finish_checkpoint(folder)
     _report(res, names, args)
     if args.plot:
         from .._plot import fig_sweep

@@ -1,0 +1,75 @@
+"""An interrupted sweep resumes from its finished chunks to the same final file."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import ehsjax as ej
+from ehsjax._app._cli import main
+
+ARGS = ["sweep", "--controller", "pid", "--param", "Kp=300:600:3", "--param", "Ki=5000:15000:2", "--t1", "0.3",
+        "--chunk-size", "2"]
+
+
+def _load(path):
+    z = np.load(path)
+    return {k: z[k] for k in z.files if k != "meta"}
+
+
+def test_interrupted_sweep_resumes_to_the_same_answer(tmp_path, monkeypatch):
+    full = tmp_path / "full.npz"
+    assert main(ARGS + ["--out", str(full)]) == 0
+    assert not (tmp_path / "full.npz.chunks").exists()  # removed once the final file is written
+
+    # interrupt a second run after its second chunk
+    from ehsjax._batch import _checkpoint
+
+    out = tmp_path / "run.npz"
+    saved = []
+    real_save = _checkpoint.Checkpoint.save
+
+    def save_then_stop(self, i, o):
+        real_save(self, i, o)
+        saved.append(i)
+        if len(saved) == 2:
+            raise KeyboardInterrupt
+
+    monkeypatch.setattr(_checkpoint.Checkpoint, "save", save_then_stop)
+    with pytest.raises(KeyboardInterrupt):
+        main(ARGS + ["--out", str(out)])
+    monkeypatch.setattr(_checkpoint.Checkpoint, "save", real_save)
+    assert not out.exists()
+    chunks = tmp_path / "run.npz.chunks"
+    assert sorted(p.name for p in chunks.glob("chunk_*.npz")) == ["chunk_00000.npz", "chunk_00001.npz"]
+
+    # without --resume the leftover is refused, naming the folder; nothing is computed
+    assert main(ARGS + ["--out", str(out)]) == 2
+    # with --resume only the missing chunk runs
+    computed = []
+    from ehsjax._batch import _sweep
+
+    real_one = _sweep._run_one_chunk
+
+    def counting(*a, **k):
+        computed.append(1)
+        return real_one(*a, **k)
+
+    monkeypatch.setattr(_sweep, "_run_one_chunk", counting)
+    assert main(ARGS + ["--resume", "--out", str(out)]) == 0
+    assert len(computed) == 1
+    assert not chunks.exists()
+    a, b = _load(full), _load(out)
+    assert a.keys() == b.keys()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+
+
+def test_resume_refuses_other_settings(tmp_path):
+    plant = ej.ehs_preset("paper")
+    c = ej.make_controller("pid", plant)
+    params = {"Kp": np.array([300.0, 400.0, 500.0])}
+    ej.sweep(plant, c, params, t1=0.2, chunk_size=2, checkpoint=tmp_path / "ck")
+    with pytest.raises(ValueError, match="other configurations or settings"):
+        ej.sweep(plant, c, {"Kp": np.array([300.0, 400.0, 501.0])}, t1=0.2, chunk_size=2,
+                 checkpoint=tmp_path / "ck", resume=True)
