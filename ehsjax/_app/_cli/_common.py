@@ -41,9 +41,14 @@ RUN_COST = {"pid": (0.0, 0.29, 16.0), "proposed-revised": (0.0, 0.42, 14.0), "bs
 MAX_RUN_S_WITHOUT_YES = 600.0
 
 
-def add_common(p, *, controllers=True, default_controller="proposed"):
+def _controller_help(default: str) -> str:
+    names = ", ".join(f"{n} (diverges: every gain as printed)" if n == "proposed" else n for n in CONTROLLERS)
+    return f"one of: {names}; default {default}"
+
+
+def add_common(p, *, controllers=True, default_controller="proposed-revised"):
     if controllers:
-        p.add_argument("--controller", default=default_controller, help=f"one of {list(CONTROLLERS)}")
+        p.add_argument("--controller", default=default_controller, help=_controller_help(default_controller))
     p.add_argument("--plant-model", default=None,
                    help=f"one of {sorted(PLANT_MODELS)} (default: the model the controller is designed for)")
     p.add_argument("--preset", default="paper", help=f"plant preset, one of {sorted(PRESETS)}")
