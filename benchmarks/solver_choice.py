@@ -1,62 +1,238 @@
-"""How the default solver was chosen: agreement with a tight reference, steps, wall time.
+"""Which solver and tolerance the closed loops should use: accuracy, steps, wall and CPU time.
 
-    python benchmarks/solver_choice.py [--t1 4] [--controllers pid,bsc,proposed-revised] --json OUT
+    python benchmarks/solver_choice.py [--quick] [--t1 2] [--loops pid,bsc,proposed-revised,proposed-valve]
+        [--methods tsit5,dopri5,dopri8] [--tols 1e-7,1e-8,3e-9,1e-9] [--repeat 3] [--json OUT]
 
-For each controller and each candidate (adaptive Tsit5 at several tolerances, a
-fixed-step Tsit5), prints the maximum difference of the error signal x1 - x1d
-(1e-4 s grid) to ehsjax.REFERENCE_SOLVER, the step count, and compile / warm times.
+For every loop and every candidate (adaptive Tsit5, Dopri5, Dopri8 at rtol = atol on
+the scaled states `y / S`), `ehsjax.simulate` is called once to compile, then
+`--repeat` warm rounds are run with the candidates interleaved (so that a change of
+the machine's load hits all of them alike); the median wall and CPU
+(`time.process_time`) seconds of the warm calls are reported with the steps and
+`max |e - e_tight|`, the largest difference of the error signal `x1 - x1d` on the
+1e-4 s metric grid from `ehsjax.REFERENCE_SOLVER` (Tsit5, rtol 1e-11, atol 1e-13,
+unscaled).
+
+The recommendation is the candidate with every loop within `--within` (1e-8 m) of
+the reference and the fewest total warm wall-seconds over the loops (the choice by
+CPU seconds is printed beside it). The JSON (`--json`) records every setting, the
+machine and the versions.
+
+The helpers `LOOPS`, `make_loop`, `SWEPT`, `sample_gains`, `machine_record` and `interleaved` are shared with
+`closed_loop_cost.py`, `step_cost.py` and `sweep.py`.
 """
+
+from __future__ import annotations
 
 import argparse
 import json
+import os
+import platform
+import sys
 import time
 
+import jax
 import numpy as np
 
 import ehsjax as ej
 
-CANDIDATES = {
-    "tsit5 rtol 1e-7": ej.Solver("tsit5", dt=1e-7, rtol=1e-7, atol=1e-9),
-    "tsit5 rtol 1e-8": ej.Solver("tsit5", dt=1e-7, rtol=1e-8, atol=1e-10),
-    "tsit5 rtol 1e-9 (default)": ej.DEFAULT_SOLVER,
-    "dopri5 rtol 1e-9": ej.Solver("dopri5", dt=1e-7, rtol=1e-9, atol=1e-11),
-    "tsit5 fixed 1e-5": ej.Solver("tsit5", dt=1e-5),
+# loop name -> (plant preset, controller name)
+LOOPS = {
+    "pid": ("paper", "pid"),
+    "bsc": ("paper", "bsc"),
+    "proposed-revised": ("paper", "proposed-revised"),
+    "proposed-valve": ("valve", "proposed-valve"),
 }
 
 
-def main():
-    ap = argparse.ArgumentParser()
-    ap.add_argument("--t1", type=float, default=4.0)
-    ap.add_argument("--controllers", default="pid,bsc,proposed-revised")
-    ap.add_argument("--json", default=None)
-    a = ap.parse_args()
-    plant = ej.ehs_preset("paper")
-    out = {"t1": a.t1, "reference": ej.REFERENCE_SOLVER.describe(), "results": []}
-    for name in a.controllers.split(","):
-        c = ej.make_controller(name, plant)
+# gains a sweep varies per loop (+-20 % around the defaults in the benchmarks)
+SWEPT = {
+    "pid": ["Kp", "Ki", "Kd"],
+    "bsc": ["kappa1", "kappa2", "kappa3", "eta1", "eta2", "eta3"],
+    "proposed-revised": ["kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3"],
+    "proposed-valve": ["kappa1", "kappa2", "kappa3", "kappa4", "omega2", "omega3", "omega4", "gamma2", "gamma3",
+                       "gamma4"],
+}
+
+
+def sample_gains(controller, names, n: int, seed: int = 0, spread: float = 0.2) -> dict[str, np.ndarray]:
+    """`n` configurations with every named gain uniform in `+-spread` around its value, seeded."""
+    base = controller.gains()
+    rng = np.random.default_rng(seed)
+    return {k: float(base[k]) * rng.uniform(1.0 - spread, 1.0 + spread, size=n) for k in names}
+
+
+def make_loop(name: str):
+    """`(plant, controller, reference)` of one of `LOOPS`."""
+    preset, controller = LOOPS[name]
+    plant = ej.ehs_valve_preset() if preset == "valve" else ej.ehs_preset(preset)
+    return plant, ej.make_controller(controller, plant), ej.paper_reference()
+
+
+def machine_record() -> dict:
+    """Where and with what a benchmark ran."""
+    import diffrax
+    import equinox
+    import jaxlib
+    import scipy
+
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "os_cpu_count": os.cpu_count(),
+        "jax_devices": [str(d) for d in jax.devices()],
+        "jax_backend": jax.default_backend(),
+        "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+        "load_average_1_5_15_min_at_start": load,
+        "versions": {"ehsjax": ej.__version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+                     "diffrax": diffrax.__version__,
+                     "equinox": equinox.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
+    }
+
+
+def log(*a):
+    print(*a, file=sys.stderr, flush=True)
+
+
+def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
+    """Call every zero-argument function once (the first call: compile + run), then
+    `repeat` rounds calling each in turn. Returns `{key: {"first_s", "wall_s": [...],
+    "cpu_s": [...], "out": last output}}` (wall: `perf_counter`, CPU: `process_time`)."""
+    res = {}
+    for k, f in fns.items():
         t0 = time.perf_counter()
-        ref = ej.simulate(plant, c, t1=a.t1, options=ej.Options(solver=ej.REFERENCE_SOLVER))
-        ref_s = time.perf_counter() - t0
-        for label, solver in CANDIDATES.items():
-            t0 = time.perf_counter()
-            s = ej.simulate(plant, c, t1=a.t1, options=ej.Options(solver=solver))
-            first = time.perf_counter() - t0
-            t0 = time.perf_counter()
-            s = ej.simulate(plant, c, t1=a.t1, options=ej.Options(solver=solver))
-            warm = time.perf_counter() - t0
-            d = np.abs(s.error_metric - ref.error_metric)
-            row = {
-                "controller": name, "solver": label, "result": s.result, "steps": s.stats["num_steps"],
-                "first_call_s": first, "warm_s": warm,
-                "max_abs_diff_to_reference_m": float(np.max(d)) if s.result == 0 and ref.result == 0 else None,
-                "reference_steps": ref.stats["num_steps"], "reference_s": ref_s,
-                "max_abs_error_steady": s.metrics["max_abs_error_steady"],
-            }
-            out["results"].append(row)
-            print(json.dumps(row), flush=True)
+        out = jax.block_until_ready(f())
+        res[k] = {"first_s": time.perf_counter() - t0, "wall_s": [], "cpu_s": [], "out": out}
+        log(f"  {label} {k}: first call {res[k]['first_s']:.2f} s")
+    for r in range(repeat):
+        for k, f in fns.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = jax.block_until_ready(f())
+            res[k]["wall_s"].append(time.perf_counter() - t0)
+            res[k]["cpu_s"].append(time.process_time() - c0)
+            res[k]["out"] = out
+        log(f"  {label} round {r + 1}/{repeat} done")
+    return res
+
+
+def median(v):
+    return float(np.median(v)) if len(v) else None
+
+
+def candidates(methods, tols) -> dict:
+    return {f"{m} {t:g}": ej.Solver(m, dt=1e-7, rtol=t, atol=t) for m in methods for t in tols}
+
+
+def is_default(solver) -> bool:
+    d = ej.DEFAULT_SOLVER
+    return (solver.method, solver.rtol, solver.atol, solver.scaled) == (d.method, d.rtol, d.atol, d.scaled)
+
+
+def run_loop(name, cands, t1, repeat):
+    plant, controller, reference = make_loop(name)
+    log(f"[{name}] tight reference ({ej.REFERENCE_SOLVER.text()}, t1 = {t1})")
+    t0, c0 = time.perf_counter(), time.process_time()
+    ref = ej.simulate(plant, controller, reference, t1=t1, options=ej.Options(solver=ej.REFERENCE_SOLVER), save_dt=t1)
+    ref_row = {"steps": ref.stats["num_steps"], "result": ref.result, "wall_s_including_compile":
+               time.perf_counter() - t0, "cpu_s_including_compile": time.process_time() - c0}
+    log(f"[{name}] reference: {ref_row}")
+    fns = {k: (lambda s=s: ej.simulate(plant, controller, reference, t1=t1, options=ej.Options(solver=s)))
+           for k, s in cands.items()}
+    meas = interleaved(fns, repeat, label=name)
+    rows = []
+    for k, s in cands.items():
+        m = meas[k]
+        sim = m["out"]
+        ok = sim.result == 0 and ref.result == 0
+        d = float(np.max(np.abs(sim.error_metric - ref.error_metric))) if ok else None
+        rows.append({
+            "loop": name, "candidate": k, "solver": s.describe(), "is_current_default": is_default(s),
+            "result": sim.result, "steps": sim.stats["num_steps"], "rejected": sim.stats["num_rejected_steps"],
+            "steps_per_simulated_s": sim.stats["num_steps"] / t1,
+            "warm_wall_s": median(m["wall_s"]), "warm_cpu_s": median(m["cpu_s"]),
+            "warm_wall_s_all": m["wall_s"], "warm_cpu_s_all": m["cpu_s"], "first_call_s": m["first_s"],
+            "max_abs_e_minus_e_tight_m": d,
+        })
+        log(f"[{name}] {k}: steps {rows[-1]['steps']}, wall {rows[-1]['warm_wall_s']:.3f} s, "
+            f"cpu {rows[-1]['warm_cpu_s']:.3f} s, diff {d}")
+    return ref_row, rows
+
+
+def recommend(rows, loops, cands, within):
+    summary = []
+    for k, s in cands.items():
+        rs = [r for r in rows if r["candidate"] == k]
+        diffs = [r["max_abs_e_minus_e_tight_m"] for r in rs]
+        ok = len(rs) == len(loops) and all(d is not None and d <= within for d in diffs)
+        summary.append({
+            "candidate": k, "is_current_default": is_default(s), "all_loops_within": ok,
+            "worst_max_abs_e_minus_e_tight_m": max((d for d in diffs if d is not None), default=None),
+            "failed_loops": [r["loop"] for r in rs if r["max_abs_e_minus_e_tight_m"] is None
+                             or r["max_abs_e_minus_e_tight_m"] > within],
+            "total_steps": int(sum(r["steps"] for r in rs)),
+            "total_warm_wall_s": float(sum(r["warm_wall_s"] for r in rs)),
+            "total_warm_cpu_s": float(sum(r["warm_cpu_s"] for r in rs)),
+        })
+    passing = [s for s in summary if s["all_loops_within"]]
+    by_wall = min(passing, key=lambda s: s["total_warm_wall_s"]) if passing else None
+    by_cpu = min(passing, key=lambda s: s["total_warm_cpu_s"]) if passing else None
+    return summary, by_wall, by_cpu
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="t1 0.5 s, Dopri8 and Tsit5 at 1e-8 and 1e-9, one round")
+    ap.add_argument("--t1", type=float, default=None, help="horizon [s] (default 2; --quick 0.5)")
+    ap.add_argument("--loops", default=",".join(LOOPS))
+    ap.add_argument("--methods", default=None, help="default tsit5,dopri5,dopri8")
+    ap.add_argument("--tols", default=None, help="rtol = atol values, default 1e-7,1e-8,3e-9,1e-9")
+    ap.add_argument("--repeat", type=int, default=None, help="warm rounds (default 3; --quick 1)")
+    ap.add_argument("--within", type=float, default=1e-8, help="accuracy required of every loop [m]")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    t1 = a.t1 if a.t1 is not None else (0.5 if a.quick else 2.0)
+    methods = (a.methods or ("tsit5,dopri8" if a.quick else "tsit5,dopri5,dopri8")).split(",")
+    tols = [float(x) for x in (a.tols or ("1e-8,1e-9" if a.quick else "1e-7,1e-8,3e-9,1e-9")).split(",")]
+    repeat = a.repeat if a.repeat is not None else (1 if a.quick else 3)
+    loops = a.loops.split(",")
+    for name in loops:
+        if name not in LOOPS:
+            ap.error(f"unknown loop {name!r}; known: {', '.join(LOOPS)}")
+    cands = candidates(methods, tols)
+    out = {
+        "command": " ".join(["python benchmarks/solver_choice.py", *(sys.argv[1:] if argv is None else argv)]),
+        "machine": machine_record(),
+        "settings": {"t1": t1, "loops": {n: LOOPS[n] for n in loops}, "candidates": {k: s.describe() for k, s in
+                     cands.items()}, "reference": ej.REFERENCE_SOLVER.describe(), "metric_dt": 1e-4,
+                     "within_m": a.within, "repeat": repeat, "current_default": ej.DEFAULT_SOLVER.describe(),
+                     "timed_call": "ehsjax.simulate(plant, controller, reference, t1, options=Options(solver=...)) "
+                                   "with the default save_dt 1e-3 s (what a user's call costs)",
+                     "statistic": "median of the warm rounds; candidates interleaved within each round"},
+        "references": {}, "rows": [],
+    }
+    for name in loops:
+        ref_row, rows = run_loop(name, cands, t1, repeat)
+        out["references"][name] = ref_row
+        out["rows"] += rows
+    summary, by_wall, by_cpu = recommend(out["rows"], loops, cands, a.within)
+    out["summary"] = summary
+    out["recommendation"] = {
+        "rule": f"every loop within {a.within:g} m of the reference; fewest total warm wall-seconds",
+        "by_wall": by_wall["candidate"] if by_wall else None,
+        "by_cpu": by_cpu["candidate"] if by_cpu else None,
+        "current_default": f"{ej.DEFAULT_SOLVER.method} {ej.DEFAULT_SOLVER.rtol:g}",
+        "differs_from_current_default": (by_wall is not None and not by_wall["is_current_default"]),
+    }
+    text = json.dumps(out, indent=2)
+    print(text)
     if a.json:
         with open(a.json, "w") as f:
-            json.dump(out, f, indent=2)
+            f.write(text + "\n")
+    print(f"recommendation: {out['recommendation']}", file=sys.stderr)
 
 
 if __name__ == "__main__":
