@@ -257,6 +257,27 @@ def state_layout(controller_name: str, n: int = 3) -> list[tuple[str, int]]:
     return [("x", 4), ("xhat", n), ("eps_hat", n), ("theta", n), ("chi", n - 1), ("zeta", n)]
 
 
+def state_scale(plant, controller, reference_obj, controller_name: str) -> np.ndarray:
+    """The natural size of every state in this module's layout (`state_layout`), from
+    the ehsjax objects' own `plant.state_scale()` and `controller.state_scale(plant,
+    reference)`: the same `S` the ehsjax loops integrate `y / S` with, so a peer given
+    `atol = rtol * state_scale(...)` tests its error as ehsjax's `rtol = atol` does."""
+    xs = [float(v) for v in np.asarray(plant.state_scale(), dtype=np.float64).ravel()]
+    s = controller.state_scale(plant, reference_obj)
+    fam = _family(controller_name)
+
+    def flat(a):
+        return [float(v) for v in np.asarray(a, dtype=np.float64).ravel()]
+
+    if fam == "pid":
+        blocks = [s["integral"]]
+    elif fam == "bsc":
+        blocks = [s["chi"], s["zeta"]]
+    else:
+        blocks = [s["ndso"].xhat, s["ndso"].eps_hat, s["theta"], s["chi"], s["zeta"]]
+    return np.array(xs + [v for b in blocks for v in flat(b)])
+
+
 def initial_state(plant_params: dict, gains: dict, controller_name: str) -> np.ndarray:
     """ehsjax's initial states: plant `(x0, v0, P10, P20)`; PID integral 0; BSC
     `chi = zeta = 0`; proposed `xhat = (y0, 0, ..)`, `eps_hat = -omega xhat` (so

@@ -31,6 +31,8 @@ def format_reproduce(metrics: dict) -> str:
     s = metrics["solver"]
     sol = (f"{s['method']} adaptive rtol={s['rtol']:g} atol={s['atol']:g}" if "rtol" in s
            else f"{s['method']} fixed dt={s['dt']:g} s")
+    if str(s.get("states", "")).startswith("scaled"):
+        sol += " on scaled states (y / S, S = each state's natural size)"
     rows.append("")
     rows.append(
         f"How obtained: preset {metrics['preset']!r} ({metrics['preset_note']}); solver {sol}; "

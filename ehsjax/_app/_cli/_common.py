@@ -228,7 +228,8 @@ def how(meta) -> str:
     """One line: how the numbers of a result were obtained."""
     s = meta["solver"]
     if "rtol" in s:
-        sol = f"{s['method']} adaptive (rtol={s['rtol']:g}, atol={s['atol']:g})"
+        sol = f"{s['method']} adaptive (rtol={s['rtol']:g}, atol={s['atol']:g}"
+        sol += ", scaled states)" if str(s.get("states", "")).startswith("scaled") else ")"
     else:
         sol = f"{s['method']} fixed dt={s['dt']:g} s"
     return (

@@ -1,0 +1,587 @@
+"""The cost of a closed-loop second: ehsjax single and batched, against scipy and compiled peers.
+
+    python benchmarks/closed_loop_cost.py [--quick] [--json OUT] [--repeat 3] [--batch-repeat 2]
+        [--loops pid,bsc,proposed-revised,proposed-valve] [--no-peers] [--no-compiled-peer]
+
+Everything is measured in one process (the fresh-process numbers in a child
+process), on the default solver (`ehsjax.DEFAULT_SOLVER`), with wall
+(`perf_counter`) and CPU (`process_time`, all threads) seconds side by side:
+
+1. A fresh process: `import ehsjax`, the first call of a 4 s `simulate` of
+   `proposed-revised` (compile + run) and its warm calls.
+2. Per loop (PID, BSC, proposed-revised on preset `paper`; the order-4 valve plant
+   with `proposed-valve`), horizon `--t1` (2 s): one `simulate` (steps per
+   simulated second, microseconds per step, compile = first call - warm call)
+   and one `sweep` of `--batch` (64) configurations, gains +-20 % around the
+   defaults, seeded (microseconds per configuration-step = wall / sum of the
+   members' steps, configurations per second, the lock-step waste).
+3. `proposed-revised`, `--n` (256) configurations x 2 s: the warm `sweep` with
+   `order="given"` and `order="pilot"` (chunks of 64), and with one chunk of all,
+   each with the lock-step waste it reports; and `simulate` one configuration at a
+   time (the unbatched loop) on the first `--unbatched` of them.
+4. The scipy peers: `scipy.integrate.solve_ivp` (LSODA, BDF, Radau, DOP853) on
+   `numpy_peer.py`'s right-hand side with rtol and per-state `atol = rtol * S`
+   (`numpy_peer.state_scale`: the package's own scales). Per method, rtol is
+   searched in 1e-7..1e-9 on `--peer-search-t1` (0.5 s) for the fastest setting
+   within 1e-8 m of `ehsjax.REFERENCE_SOLVER`; that setting is then timed on
+   `--peer-t1` (2 s) and checked again (a tighter rtol is tried if it fails
+   there). The fastest (CPU seconds: scipy runs on one core) is "the scipy peer".
+   Each solve stops at a wall budget (`--peer-budget`), recorded when reached.
+5. A compiled peer, if `numbalsoda` and `numba` are installed (`pip install -e
+   ".[peers]"`; skipped with a message otherwise): the same right-hand side as a
+   numba `cfunc` (checked against `numpy_peer.py`), integrated by numbalsoda's
+   LSODA and DOP853 in the scaled coordinates `y / S` with `atol = rtol` (the same
+   error test as per-state `atol = rtol * S`).
+
+The ratios (scipy peer / batched ehsjax per configuration, unbatched / batched)
+and the goals are printed at the end and kept in the JSON with every setting,
+the machine and the versions.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import ehsjax as ej
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import numpy_peer as peer  # noqa: E402
+from solver_choice import LOOPS, SWEPT, interleaved, log, machine_record, make_loop, median, sample_gains  # noqa: E402
+
+GOALS = {
+    "warm_4s_simulate_s": 0.5,
+    "first_call_4s_simulate_s": 15.0,
+    "sweep_256x2s_s": 20.0,
+    "batched_vs_scipy_peer_per_config": 100.0,
+    "batched_vs_unbatched_per_config": 5.0,
+}
+WITHIN = 1e-8  # m: accuracy every peer setting must reach against the tight reference
+PEER_METHODS = ("LSODA", "BDF", "Radau", "DOP853")
+PEER_RTOLS = (1e-7, 1e-8, 1e-9)
+
+FRESH = r"""
+import json, sys, time
+t0 = time.perf_counter(); c0 = time.process_time()
+import ehsjax as ej
+out = {"import_s": time.perf_counter() - t0, "import_cpu_s": time.process_time() - c0}
+plant = ej.ehs_preset("paper"); c = ej.make_controller("proposed-revised", plant)
+t1 = float(sys.argv[1]); repeat = int(sys.argv[2])
+t0 = time.perf_counter(); c0 = time.process_time()
+s = ej.simulate(plant, c, t1=t1)
+out.update(first_call_s=time.perf_counter() - t0, first_call_cpu_s=time.process_time() - c0, result=s.result,
+           steps=s.stats["num_steps"], solver=ej.DEFAULT_SOLVER.describe())
+w, cp = [], []
+for k in range(repeat):
+    c2 = c.with_gains({"kappa1": 500.0 * (1.0 + 0.01 * (k + 1))})  # new gains: must not recompile
+    t0 = time.perf_counter(); c0 = time.process_time()
+    ej.simulate(plant, c2, t1=t1)
+    w.append(time.perf_counter() - t0); cp.append(time.process_time() - c0)
+out.update(warm_wall_s_all=w, warm_cpu_s_all=cp)
+print("RESULT " + json.dumps(out))
+"""
+
+
+def fresh_process(t1, repeat):
+    """`import ehsjax` and a first `simulate` in a new Python process."""
+    log(f"[fresh process] import + first {t1:g} s simulate of proposed-revised")
+    t0 = time.perf_counter()
+    r = subprocess.run([sys.executable, "-c", FRESH, str(t1), str(repeat)], capture_output=True, text=True,
+                       timeout=900)
+    line = [x for x in r.stdout.splitlines() if x.startswith("RESULT ")]
+    if r.returncode != 0 or not line:
+        return {"error": r.stderr[-2000:]}
+    out = json.loads(line[-1][7:])
+    out["process_wall_s"] = time.perf_counter() - t0
+    out["t1"] = t1
+    out["warm_wall_s"] = median(out["warm_wall_s_all"])
+    out["warm_cpu_s"] = median(out["warm_cpu_s_all"])
+    out["compile_s_estimate"] = out["first_call_s"] - out["warm_wall_s"]
+    log(f"[fresh process] {json.dumps(out)}")
+    return out
+
+
+# ---- ehsjax, per loop --------------------------------------------------------------------
+def loop_costs(name, t1, n_batch, repeat, batch_repeat, seed):
+    plant, controller, reference = make_loop(name)
+    log(f"[{name}] simulate, t1 = {t1:g} s")
+    m = interleaved({"simulate": lambda: ej.simulate(plant, controller, reference, t1=t1)}, repeat, name)["simulate"]
+    sim = m["out"]
+    steps = sim.stats["num_steps"]
+    w, c = median(m["wall_s"]), median(m["cpu_s"])
+    single = {"result": sim.result, "steps": steps, "rejected": sim.stats["num_rejected_steps"],
+              "steps_per_simulated_s": steps / t1, "first_call_s": m["first_s"], "warm_wall_s": w, "warm_cpu_s": c,
+              "warm_wall_s_all": m["wall_s"], "warm_cpu_s_all": m["cpu_s"], "compile_s_estimate": m["first_s"] - w,
+              "us_per_step_wall": w / steps * 1e6, "us_per_step_cpu": c / steps * 1e6,
+              "max_abs_error_steady_m": sim.metrics["max_abs_error_steady"]}
+    log(f"[{name}] single: {json.dumps({k: v for k, v in single.items() if not k.endswith('_all')})}")
+    params = sample_gains(controller, SWEPT[name], n_batch, seed)
+    kw = dict(t1=t1, chunk_size=n_batch, progress=None, with_margins=False)
+    log(f"[{name}] sweep of {n_batch}")
+    mb = interleaved({"sweep": lambda: ej.sweep(plant, controller, params, reference, **kw)}, batch_repeat,
+                     name)["sweep"]
+    res = mb["out"]
+    w, c = median(mb["wall_s"]), median(mb["cpu_s"])
+    total = float(np.sum(res.num_steps))
+    batched = {"n_configs": n_batch, "swept": SWEPT[name], "n_success": int(np.sum(res.result == 0)),
+               "steps_per_config": res.meta["num_steps_per_config"], "sum_steps": total,
+               "lockstep_waste": res.meta["lockstep_waste"]["given_order"], "devices": res.meta["devices"],
+               "chunk_size": res.meta["chunk_size"], "first_call_s": mb["first_s"], "warm_wall_s": w,
+               "warm_cpu_s": c, "warm_wall_s_all": mb["wall_s"], "warm_cpu_s_all": mb["cpu_s"],
+               "compile_s_estimate": mb["first_s"] - w,
+               "us_per_configuration_step_wall": w / total * 1e6, "us_per_configuration_step_cpu": c / total * 1e6,
+               "configs_per_s": n_batch / w, "s_per_config_wall": w / n_batch, "s_per_config_cpu": c / n_batch}
+    log(f"[{name}] batched: {json.dumps({k: v for k, v in batched.items() if not k.endswith('_all')})}")
+    return {"single": single, "batched": batched}
+
+
+def big_sweep(n, t1, chunk, batch_repeat, seed, n_unbatched, repeat):
+    """`n` configurations of proposed-revised: sweep orders and chunking, and the unbatched loop."""
+    plant, controller, reference = make_loop("proposed-revised")
+    params = sample_gains(controller, SWEPT["proposed-revised"], n, seed)
+    kw = dict(t1=t1, progress=None, with_margins=False)
+    fns = {
+        f"given, chunks of {chunk}": lambda: ej.sweep(plant, controller, params, reference, chunk_size=chunk,
+                                                      order="given", **kw),
+        f"pilot, chunks of {chunk}": lambda: ej.sweep(plant, controller, params, reference, chunk_size=chunk,
+                                                      order="pilot", **kw),
+    }
+    if n > chunk:
+        fns[f"given, one chunk of {n}"] = lambda: ej.sweep(plant, controller, params, reference, chunk_size=n,
+                                                           order="given", **kw)
+    log(f"[sweep {n} x {t1:g} s] {list(fns)}")
+    meas = interleaved(fns, batch_repeat, f"sweep {n}")
+    rows = {}
+    for k, m in meas.items():
+        res = m["out"]
+        w, c = median(m["wall_s"]), median(m["cpu_s"])
+        rows[k] = {"warm_wall_s": w, "warm_cpu_s": c, "warm_wall_s_all": m["wall_s"], "warm_cpu_s_all": m["cpu_s"],
+                   "first_call_s": m["first_s"], "order": res.meta["order"], "chunk_size": res.meta["chunk_size"],
+                   "pilot": res.meta["pilot"], "lockstep_waste": {k2: v for k2, v in res.meta["lockstep_waste"].items()
+                                                                 if k2 != "definition"},
+                   "steps_per_config": res.meta["num_steps_per_config"], "sum_steps": float(np.sum(res.num_steps)),
+                   "n_success": int(np.sum(res.result == 0)), "s_per_config_wall": w / n, "s_per_config_cpu": c / n,
+                   "us_per_configuration_step_wall": w / float(np.sum(res.num_steps)) * 1e6,
+                   "us_per_configuration_step_cpu": c / float(np.sum(res.num_steps)) * 1e6}
+        log(f"[sweep {n}] {k}: {json.dumps({k2: v for k2, v in rows[k].items() if not k2.endswith('_all')})}")
+    # the same configurations one at a time (compiled by the per-loop simulate of the same horizon)
+    k_unb = min(n_unbatched, n)
+    cfg = [controller.with_gains({g: float(params[g][i]) for g in params}) for i in range(k_unb)]
+    ej.simulate(plant, cfg[0], reference, t1=t1)  # compile, if not done yet
+    walls, cpus = [], []
+    for _ in range(max(1, repeat // 2)):
+        for c in cfg:
+            t0, c0 = time.perf_counter(), time.process_time()
+            ej.simulate(plant, c, reference, t1=t1)
+            walls.append(time.perf_counter() - t0)
+            cpus.append(time.process_time() - c0)
+    unb = {"configs": k_unb, "call": "ehsjax.simulate(plant, controller.with_gains(...), reference, t1) per "
+           "configuration (default save_dt 1e-3 s)", "s_per_config_wall": median(walls),
+           "s_per_config_cpu": median(cpus), "wall_s_all": walls, "cpu_s_all": cpus}
+    log(f"[unbatched] {k_unb} configs: median {unb['s_per_config_wall']:.3f} s wall, {unb['s_per_config_cpu']:.3f} s cpu")
+    return {"n_configs": n, "t1": t1, "swept": SWEPT["proposed-revised"], "spread": 0.2, "seed": seed,
+            "rows": rows}, unb
+
+
+# ---- peers --------------------------------------------------------------------------------
+class Budget(Exception):
+    pass
+
+
+def reference_error(t1):
+    """The tight reference's error signal of proposed-revised on the metric grid."""
+    plant, controller, reference = make_loop("proposed-revised")
+    t0, c0 = time.perf_counter(), time.process_time()
+    ref = ej.simulate(plant, controller, reference, t1=t1, options=ej.Options(solver=ej.REFERENCE_SOLVER), save_dt=t1)
+    rec = {"t1": t1, "solver": ej.REFERENCE_SOLVER.describe(), "steps": ref.stats["num_steps"], "result": ref.result,
+           "wall_s_including_compile": time.perf_counter() - t0, "cpu_s_including_compile": time.process_time() - c0}
+    log(f"[reference] {rec}")
+    return ref.t_metric, ref.error_metric, rec
+
+
+def scipy_solve(method, rtol, t1, t_eval, e_ref, budget_s):
+    plant, controller, reference = make_loop("proposed-revised")
+    pp, gains = peer.peer_parameters(plant, controller, reference)
+    S = peer.state_scale(plant, controller, reference, "proposed-revised")
+    c = peer.prepare(gains, "proposed-revised")
+    y0 = peer.initial_state(pp, gains, "proposed-revised")
+    deadline = time.perf_counter() + budget_s
+    count = [0]
+
+    def f(t, y):
+        count[0] += 1
+        if count[0] % 2000 == 0 and time.perf_counter() > deadline:
+            raise Budget()
+        return peer.rhs_prepared(t, y, pp, c)
+
+    from scipy.integrate import solve_ivp
+
+    row = {"method": method, "rtol": rtol, "atol": "rtol * S (numpy_peer.state_scale)", "t1": t1}
+    t0, c0 = time.perf_counter(), time.process_time()
+    try:
+        sol = solve_ivp(f, (0.0, t1), y0, method=method, t_eval=t_eval, rtol=rtol, atol=rtol * S)
+    except Budget:
+        row.update(status=f"stopped at the wall budget of {budget_s:g} s", nfev=count[0])
+    except Exception as e:  # e.g. BDF's or Radau's numerical Jacobian overflowing to inf
+        row.update(status=f"failed: {e!r}"[:300], nfev=count[0])
+    else:
+        ok = bool(sol.success) and sol.y.shape[1] == len(t_eval)
+        row.update(status="ok" if ok else f"failed: {sol.message}", nfev=int(sol.nfev), njev=int(getattr(sol, "njev", 0)))
+        if ok:
+            x1d = np.array([peer.reference(t, gains["reference"])[0] for t in t_eval])
+            row["max_abs_e_minus_e_tight_m"] = float(np.max(np.abs(sol.y[0] - x1d - e_ref)))
+    row["wall_s"] = time.perf_counter() - t0
+    row["cpu_s"] = time.process_time() - c0
+    row["within"] = row.get("max_abs_e_minus_e_tight_m", math.inf) <= WITHIN
+    log(f"[scipy] {json.dumps(row)}")
+    return row
+
+
+def scipy_peers(search_t1, t1, methods, rtols, budget_search, budget, ref_short, ref_long):
+    ts_s, e_s, _ = ref_short
+    ts_l, e_l, _ = ref_long
+    search = [scipy_solve(m, r, search_t1, ts_s, e_s, budget_search) for m in methods for r in rtols]
+    timed = []
+    for m in methods:
+        ok = [r for r in search if r["method"] == m and r["within"]]
+        if not ok:
+            timed.append({"method": m, "status": f"no rtol in {list(rtols)} reached {WITHIN:g} m on {search_t1:g} s"})
+            continue
+        best = min(ok, key=lambda r: r["cpu_s"])
+        tighter = [r for r in rtols if r < best["rtol"]]
+        for rtol in [best["rtol"], *tighter]:
+            row = scipy_solve(m, rtol, t1, ts_l, e_l, budget)
+            row["chosen_from_search"] = rtol == best["rtol"]
+            timed.append(row)
+            if row["within"] or not row["status"].startswith("ok"):
+                break
+    ok = [r for r in timed if r.get("within")]
+    fastest = min(ok, key=lambda r: r["cpu_s"]) if ok else None
+    return {"search": search, "timed": timed, "peer": fastest,
+            "rule": f"per method the search's fastest rtol (CPU s) within {WITHIN:g} m on {search_t1:g} s, timed on "
+                    f"{t1:g} s (a tighter rtol if it fails there); the peer: the fastest such run (CPU s)"}
+
+
+# ---- the compiled peer ---------------------------------------------------------------------
+def compiled_peer(t1, ts, e_ref, rtols):
+    """numbalsoda's LSODA and DOP853 on a numba version of numpy_peer's proposed loop."""
+    try:
+        import numba as nb
+        from numbalsoda import dop853, lsoda, lsoda_sig
+    except ImportError as e:
+        msg = f"skipped: numbalsoda + numba not installed ({e}); pip install -e '.[peers]'"
+        log(f"[compiled peer] {msg}")
+        return {"status": msg}
+    plant, controller, reference = make_loop("proposed-revised")
+    pp, gains = peer.peer_parameters(plant, controller, reference)
+    c = peer.prepare(gains, "proposed-revised")
+    S = peer.state_scale(plant, controller, reference, "proposed-revised")
+    if c["n"] != 3 or len(gains["reference"]["sines"]) != 1:
+        return {"status": "skipped: the numba loop is written for n = 3 and one sine"}
+    t0 = time.perf_counter()
+    core, data = _numba_proposed(nb, pp, c, S)
+
+    @nb.cfunc(lsoda_sig)
+    def rhs_c(t, z_, dz_, d_):
+        z = nb.carray(z_, (18,))
+        dz = nb.carray(dz_, (18,))
+        d = nb.carray(d_, (data.shape[0],))
+        core(t, z, d, dz)
+
+    # check against numpy_peer at the initial state and random physical states
+    rng = np.random.default_rng(1)
+    y0 = peer.initial_state(pp, gains, "proposed-revised")
+    worst = 0.0
+    for k in range(200):
+        y = y0 if k == 0 else y0 + S * rng.normal(size=18) * rng.choice([1e-3, 0.1, 1.0])
+        if k:
+            y[2:4] = rng.uniform(0.0, 1e7, size=2)
+        out = np.empty(18)
+        core(0.37 * k % 2.0, y / S, data, out)
+        a = peer.rhs(0.37 * k % 2.0, y, pp, gains, "proposed-revised")
+        worst = max(worst, float(np.max(np.abs(out * S - a) / (np.abs(a) + 1e-12 * np.max(np.abs(a)) + 1e-300))))
+    compile_s = time.perf_counter() - t0
+    log(f"[compiled peer] numba RHS vs numpy_peer, 200 states: max relative difference {worst:.1e}")
+    z0 = y0 / S
+    x1d = np.array([peer.reference(t, gains["reference"])[0] for t in ts])
+    rows = []
+    for name, solver in (("numbalsoda LSODA", lsoda), ("numbalsoda DOP853", dop853)):
+        solver(rhs_c.address, z0, ts[:3], data=data.copy(), rtol=1e-6, atol=1e-6, mxstep=10 ** 7)  # compile
+        for rtol in rtols:
+            walls, cpus = [], []
+            for _ in range(3):
+                d = data.copy()
+                w0, c0 = time.perf_counter(), time.process_time()
+                usol, ok = solver(rhs_c.address, z0, ts, data=d, rtol=rtol, atol=rtol, mxstep=10 ** 7)
+                walls.append(time.perf_counter() - w0)
+                cpus.append(time.process_time() - c0)
+            err = float(np.max(np.abs(usol[:, 0] * S[0] - x1d - e_ref))) if ok else None
+            row = {"solver": name, "rtol": rtol, "atol": "rtol on y / S (= rtol * S on y)", "t1": t1,
+                   "success": bool(ok), "nfev": int(d[-1]), "wall_s": median(walls), "cpu_s": median(cpus),
+                   "wall_s_all": walls, "max_abs_e_minus_e_tight_m": err,
+                   "within": err is not None and err <= WITHIN}
+            rows.append(row)
+            log(f"[compiled peer] {json.dumps(row)}")
+    ok = [r for r in rows if r["within"]]
+    return {"status": "ok", "numba_rhs_max_rel_diff_vs_numpy_peer": worst, "compile_and_check_s": compile_s,
+            "rows": rows, "peer": min(ok, key=lambda r: r["cpu_s"]) if ok else None,
+            "note": "one configuration, one core; the data array's last entry counts evaluations"}
+
+
+def _numba_proposed(nb, pp, c, S):
+    """A numba `core(t, z, d, dz)` of numpy_peer's proposed loop in `z = y / S` (n = 3)."""
+    plant_keys = ("L", "A1", "A2", "m", "b1", "b2", "b3", "Fext", "beta", "V10", "V20", "kt", "Ps", "Pt", "Ct",
+                  "dp_lam")
+    P = [float(pp[k]) for k in plant_keys]
+    G = (list(c["kappa"]) + list(c["eta"]) + list(c["z_eps"]) + list(c["tau"]) + list(c["vlimit"])
+         + list(c["gamma"]) + list(c["lam"]) + list(c["omega"]) + list(c["obs_gain"])
+         + [float(c["iota"]), float(c["project_theta"])])
+    data = np.array(P + G + list(S) + [0.0])  # the last entry counts evaluations
+    o_g, o_s = len(P), len(P) + len(G)
+    sine = c["reference"]["sines"][0]
+    R_OFF, R_A = float(c["reference"]["offset"]), float(sine["amplitude"])
+    R_W, R_PH = 2.0 * math.pi * float(sine["frequency_hz"]), float(sine["phase"])
+    nmax = max([1] + [b[1].shape[1] for b in c["bases"] if b is not None])
+    NN = np.zeros(3, np.int64)
+    MASK = np.zeros((3, 3))
+    CEN = np.zeros((3, 3, nmax))
+    WID = np.ones((3, nmax))
+    for k, b in enumerate(c["bases"]):
+        if b is None:
+            continue
+        inputs, centres, widths = b
+        NN[k] = centres.shape[1]
+        for row, i in enumerate(inputs):
+            MASK[k, i] = 1.0
+            CEN[k, i, :NN[k]] = centres[row]
+        WID[k, :NN[k]] = widths
+
+    @nb.njit(inline="always")
+    def ssqrt(dp, lam):
+        return dp * (dp * dp + lam * lam) ** (-0.25)
+
+    @nb.njit
+    def core(t, z, d, dz):
+        d[d.shape[0] - 1] += 1.0
+        y = np.empty(18)
+        for j in range(18):
+            y[j] = z[j] * d[o_s + j]
+        L, A1, A2, m, b1, b2, b3, Fext, beta, V10, V20, kt, Ps, Pt, Ct, lamp = d[0:16]
+        kap, eta, zeps = d[o_g:o_g + 3], d[o_g + 3:o_g + 6], d[o_g + 6:o_g + 9]
+        tau, vlim = d[o_g + 9:o_g + 11], d[o_g + 11:o_g + 13]
+        gam, lam, om, lg = d[o_g + 13:o_g + 16], d[o_g + 16:o_g + 19], d[o_g + 19:o_g + 22], d[o_g + 22:o_g + 25]
+        iota, proj = d[o_g + 25], d[o_g + 26]
+        pos, v, P1, P2 = y[0], y[1], y[2], y[3]
+        xh, eh, th, chi, zeta = y[4:7], y[7:10], y[10:13], y[13:15], y[15:18]
+        x1d = R_OFF + R_A * math.sin(R_W * t + R_PH)
+        dx1d = R_A * R_W * math.cos(R_W * t + R_PH)
+        V1, V2 = V10 + A1 * pos, V20 + A2 * (L - pos)
+        Pn = 0.5 * (Ps + Pt)
+        g = np.array([1.0, 1.0 / m, (A1 / V1 * ssqrt(Ps - Pn, lamp) + A2 / V2 * ssqrt(Pn - Pt, lamp)) * beta * kt])
+        vin = np.array([pos, xh[1], xh[2]])
+        phisq = np.zeros(3)
+        for k in range(3):
+            acc = 0.0
+            for j in range(NN[k]):
+                d2 = 0.0
+                for i in range(3):
+                    diff = vin[i] - CEN[k, i, j]
+                    d2 += MASK[k, i] * diff * diff
+                ph = math.exp(-d2 / (2.0 * WID[k, j]) ** 2)
+                acc += ph * ph
+            phisq[k] = acc
+        innov = pos - xh[0]
+        pp_ = np.empty(3)
+        drift = np.empty(3)
+        for k in range(3):
+            pp_[k] = 0.5 * th[k] * phisq[k]
+            drift[k] = pp_[k] + lg[k] * innov + eh[k] + om[k] * xh[k]
+        # command-filtered finite-time backstepping on (y, xhat_2, xhat_3)
+        s = np.empty(3)
+        zz = np.empty(3)
+        alpha = np.zeros(2)
+        cdot = np.zeros(2)
+        u = 0.0
+        for k in range(3):
+            if k == 0:
+                s[k] = vin[0] - x1d
+                cd = dx1d
+            else:
+                s[k] = vin[k] - chi[k - 1]
+                cd = cdot[k - 1]
+            zz[k] = s[k] - zeta[k]
+            numer = -drift[k] + cd - kap[k] * s[k] - eta[k] * zz[k] * (zz[k] * zz[k] + zeps[k] * zeps[k]) ** (
+                0.5 * (iota - 1.0))
+            if k > 0:
+                numer -= g[k - 1] * s[k - 1]
+            if k < 2:
+                alpha[k] = numer / g[k]
+                cdot[k] = (min(max(alpha[k], -vlim[k]), vlim[k]) - chi[k]) / tau[k]
+            else:
+                u = numer / g[2]
+        dy = np.empty(18)
+        # plant (73)
+        if u >= 0:
+            R1, R2 = ssqrt(Ps - P1, lamp), ssqrt(P2 - Pt, lamp)
+        else:
+            R1, R2 = ssqrt(P1 - Pt, lamp), ssqrt(Ps - P2, lamp)
+        qL = Ct * (P1 - P2)
+        dy[0] = v
+        dy[1] = (A1 * P1 - A2 * P2 - b1 * v - b2 * math.tanh(b3 * v) - Fext) / m
+        dy[2] = beta / V1 * (kt * u * R1 - A1 * v - qL)
+        dy[3] = beta / V2 * (-kt * u * R2 + A2 * v + qL)
+        nxt = np.array([xh[1], xh[2], u])
+        for k in range(3):
+            drive = g[k] * nxt[k]
+            dy[4 + k] = pp_[k] + drive + lg[k] * innov + eh[k] + om[k] * xh[k]
+            dy[7 + k] = -om[k] * (pp_[k] + drive + eh[k] + om[k] * xh[k])
+            r = 0.5 * gam[k] * zz[k] * phisq[k] - lam[k] * th[k]
+            if proj > 0.5 and th[k] <= 0.0 and r < 0.0:
+                r = 0.0
+            dy[10 + k] = r
+        dy[13], dy[14] = cdot[0], cdot[1]
+        for k in range(3):
+            zd = -kap[k] * zeta[k]
+            if k < 2:
+                zd += g[k] * (chi[k] - alpha[k]) + g[k] * zeta[k + 1]
+            if k > 0:
+                zd -= g[k - 1] * zeta[k - 1]
+            dy[15 + k] = zd
+        for j in range(18):
+            dz[j] = dy[j] / d[o_s + j]
+
+    return core, data
+
+
+# ---- summary -------------------------------------------------------------------------------
+def ratios_and_goals(out):
+    g = {}
+    fr = out.get("fresh_process", {})
+    sw = out.get("sweep", {}).get("rows", {})
+    given = next((r for k, r in sw.items() if k.startswith("given, chunks")), None)
+    best = min(sw.values(), key=lambda r: r["warm_wall_s"]) if sw else None
+    unb = out.get("unbatched")
+    sp = (out.get("scipy") or {}).get("peer")
+    cp = (out.get("compiled_peer") or {}).get("peer")
+    rat = {}
+    if best:
+        for key in ("wall", "cpu"):
+            b = best[f"s_per_config_{key}"]
+            if sp:
+                rat[f"scipy_peer_over_batched_{key}"] = sp[f"{key}_s"] / b
+            if unb:
+                rat[f"unbatched_over_batched_{key}"] = unb[f"s_per_config_{key}"] / b
+            if cp:
+                rat[f"compiled_peer_over_batched_{key}"] = cp[f"{key}_s"] / b
+        rat["batched_row"] = next(k for k, r in sw.items() if r is best)
+    out["ratios"] = rat
+
+    def goal(name, value, limit, better="below"):
+        met = None if value is None else (value <= limit if better == "below" else value >= limit)
+        g[name] = {"goal": limit, "measured": value, "met": met, "better": better}
+
+    goal("warm_4s_simulate_s (wall)", fr.get("warm_wall_s"), GOALS["warm_4s_simulate_s"])
+    goal("warm_4s_simulate_s (cpu)", fr.get("warm_cpu_s"), GOALS["warm_4s_simulate_s"])
+    goal("first_call_4s_simulate_s (wall)", fr.get("first_call_s"), GOALS["first_call_4s_simulate_s"])
+    goal("first_call_4s_simulate_s (cpu)", fr.get("first_call_cpu_s"), GOALS["first_call_4s_simulate_s"])
+    goal("sweep_256x2s_s (wall, given order)", given["warm_wall_s"] if given else None, GOALS["sweep_256x2s_s"])
+    goal("sweep_256x2s_s (cpu / 2 cores, given order)", given["warm_cpu_s"] / 2 if given else None,
+         GOALS["sweep_256x2s_s"])
+    for key in ("wall", "cpu"):
+        goal(f"batched_vs_scipy_peer ({key})", rat.get(f"scipy_peer_over_batched_{key}"),
+             GOALS["batched_vs_scipy_peer_per_config"], "above")
+        goal(f"batched_vs_unbatched ({key})", rat.get(f"unbatched_over_batched_{key}"),
+             GOALS["batched_vs_unbatched_per_config"], "above")
+    out["goals"] = g
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true",
+                    help="PID and proposed-revised, t1 0.5 s, 16-config batches, 32-config sweep, LSODA and DOP853 "
+                         "peers on 0.1 / 0.5 s, one warm round")
+    ap.add_argument("--loops", default=None)
+    ap.add_argument("--t1", type=float, default=None, help="horizon of the per-loop runs and the sweep (default 2)")
+    ap.add_argument("--batch", type=int, default=None, help="configurations per loop batch (default 64)")
+    ap.add_argument("--n", type=int, default=None, help="configurations of the big sweep (default 256)")
+    ap.add_argument("--chunk-size", type=int, default=64)
+    ap.add_argument("--unbatched", type=int, default=None, help="configurations run one at a time (default 8)")
+    ap.add_argument("--repeat", type=int, default=None, help="warm rounds of single runs (default 3)")
+    ap.add_argument("--batch-repeat", type=int, default=None, help="warm rounds of batched runs (default 2)")
+    ap.add_argument("--fresh-t1", type=float, default=4.0)
+    ap.add_argument("--peer-search-t1", type=float, default=None, help="default 0.5 s (--quick 0.1)")
+    ap.add_argument("--peer-t1", type=float, default=None, help="default = --t1")
+    ap.add_argument("--peer-methods", default=None, help="default LSODA,BDF,Radau,DOP853")
+    ap.add_argument("--peer-budget", type=float, default=240.0, help="wall budget of one timed peer solve [s]")
+    ap.add_argument("--peer-search-budget", type=float, default=60.0, help="wall budget of one search solve [s]")
+    ap.add_argument("--no-peers", action="store_true")
+    ap.add_argument("--no-compiled-peer", action="store_true")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args(argv)
+    q = a.quick
+    t1 = a.t1 or (0.5 if q else 2.0)
+    loops = (a.loops or ("pid,proposed-revised" if q else ",".join(LOOPS))).split(",")
+    for name in loops:
+        if name not in LOOPS:
+            ap.error(f"unknown loop {name!r}; known: {', '.join(LOOPS)}")
+    n_batch = a.batch or (16 if q else 64)
+    n_big = a.n or (32 if q else 256)
+    chunk = min(a.chunk_size, 16 if q else a.chunk_size)
+    n_unb = a.unbatched or (2 if q else 8)
+    repeat = a.repeat or (1 if q else 3)
+    batch_repeat = a.batch_repeat or (1 if q else 2)
+    fresh_t1 = 1.0 if q and a.fresh_t1 == 4.0 else a.fresh_t1
+    search_t1 = a.peer_search_t1 or (0.1 if q else 0.5)
+    peer_t1 = a.peer_t1 or t1
+    methods = (a.peer_methods or ("LSODA,DOP853" if q else ",".join(PEER_METHODS))).split(",")
+    started = time.perf_counter()
+    out = {
+        "command": " ".join(["python benchmarks/closed_loop_cost.py", *(sys.argv[1:] if argv is None else argv)]),
+        "machine": machine_record(),
+        "settings": {"solver": ej.DEFAULT_SOLVER.describe(), "metric_dt": ej.DEFAULT_OPTIONS.metric_dt,
+                     "loops": {n: LOOPS[n] for n in loops}, "t1": t1, "batch": n_batch, "sweep_n": n_big,
+                     "chunk_size": chunk, "unbatched_configs": n_unb, "repeat": repeat, "batch_repeat": batch_repeat,
+                     "fresh_process_t1": fresh_t1, "peer_search_t1": search_t1, "peer_t1": peer_t1,
+                     "peer_methods": methods, "peer_rtols": list(PEER_RTOLS), "peer_budget_s": a.peer_budget,
+                     "peer_search_budget_s": a.peer_search_budget, "within_m": WITHIN, "seed": a.seed,
+                     "gains": "uniform +-20 % around each loop's defaults (solver_choice.SWEPT)",
+                     "statistic": "median of the warm rounds; wall = perf_counter, cpu = process_time (all threads)"},
+        "goals_definition": GOALS,
+    }
+    out["fresh_process"] = fresh_process(fresh_t1, 3 if not q else 1)
+    out["loops"] = {name: loop_costs(name, t1, n_batch, repeat, batch_repeat, a.seed) for name in loops}
+    out["sweep"], out["unbatched"] = big_sweep(n_big, t1, chunk, batch_repeat, a.seed, n_unb, repeat)
+    if not a.no_peers or not a.no_compiled_peer:
+        ref_long = reference_error(peer_t1)
+        out["reference"] = {"long": ref_long[2]}
+    if not a.no_peers:
+        ref_short = reference_error(search_t1)
+        out["reference"]["short"] = ref_short[2]
+        out["scipy"] = scipy_peers(search_t1, peer_t1, methods, PEER_RTOLS, a.peer_search_budget, a.peer_budget,
+                                   ref_short, ref_long)
+    if not a.no_compiled_peer:
+        out["compiled_peer"] = compiled_peer(peer_t1, ref_long[0], ref_long[1], PEER_RTOLS)
+    ratios_and_goals(out)
+    out["total_wall_s"] = time.perf_counter() - started
+    text = json.dumps(out, indent=2, default=float)
+    print(text)
+    if a.json:
+        with open(a.json, "w") as f:
+            f.write(text + "\n")
+    log("ratios: " + json.dumps(out["ratios"]))
+    for k, v in out["goals"].items():
+        log(f"goal {k}: {v}")
+
+
+if __name__ == "__main__":
+    main()
