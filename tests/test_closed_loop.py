@@ -97,3 +97,20 @@ def test_bad_solver():
         ej.Solver("rk99")
     with pytest.raises(ValueError, match="rtol"):
         ej.Solver("tsit5", rtol=1e-6)
+
+
+# A second, independent tight reference: Dopri8 at 1e-12 on the scaled states (it agrees
+# with REFERENCE_SOLVER to about 1e-11 m where both finish; on the order-4 valve plant
+# REFERENCE_SOLVER needs more than its 4e6-step budget for 2 s).
+TIGHT_SCALED = ej.Options(solver=ej.Solver("dopri8", dt=1e-8, rtol=1e-12, atol=1e-12, max_steps=2_000_000))
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["proposed-revised", "proposed-valve"])
+def test_default_solver_matches_tight_reference_backstepping_loops(name):
+    plant = ej.ehs_valve_preset() if name == "proposed-valve" else ej.ehs_preset("paper")
+    c = ej.make_controller(name, plant)
+    run = ej.simulate(plant, c, t1=2.0)
+    ref = ej.simulate(plant, c, t1=2.0, options=TIGHT_SCALED)
+    assert run.metrics["success"] and ref.metrics["success"]
+    assert np.max(np.abs(run.error_metric - ref.error_metric)) < 1e-8
