@@ -34,6 +34,7 @@ nav:
   - Results: results.md
   - Controller variants: variants.md
   - Stability certificate: certificate.md
+  - Scenario certificates: certificates.md
   - Sweeps and tuning: sweeps-and-tuning.md
   - Beyond the paper: beyond-the-paper.md
   - ADRC baseline: adrc.md

@@ -150,16 +150,15 @@ def main(argv=None):
     # agreement with the numpy peer
     peers = []
     for i in range(min(n_peer, n)):
+        if LOOPS[a.controller][0] != "paper":
+            peers.append({"config": i, "status": "skipped: the numpy peer models the 4-state plant of preset paper"})
+            continue
         c = cfg(i)
         if i not in sims:
             sims[i] = ej.simulate(plant, c, reference, t1=t1)
         pp, gains = peer.peer_parameters(plant, c, reference)
         S = peer.state_scale(plant, c, reference, a.controller)
-        name = "proposed" if a.controller == "proposed-valve" else a.controller
-        if LOOPS[a.controller][0] != "paper":
-            peers.append({"config": i, "status": "skipped: the numpy peer models the 4-state plant of preset paper"})
-            continue
-        r = peer.simulate_numpy(name, pp, gains, t1, rtol=1e-8, atol=1e-8 * S, method="LSODA", t_eval=sims[i].t_metric)
+        r = peer.simulate_numpy(a.controller, pp, gains, t1, rtol=1e-8, atol=1e-8 * S, method="LSODA", t_eval=sims[i].t_metric)
         rec = {"config": i, "method": "LSODA", "rtol": 1e-8, "atol": "rtol * S", "wall_s": r["wall_s"],
                "nfev": r["nfev"], "success": r["success"]}
         if r["success"] and sims[i].result == 0:

@@ -114,11 +114,12 @@ REFERENCE_SOLVER = Solver("tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_
 
 
 class Bounds(eqx.Module):
-    """Divergence bounds: a run stops early (code 1) when the plant state leaves its
-    valid region (`plant.diverged`), any state becomes non-finite,
-    `|x1 - x1d| > error_bound` (default 1.0, in the output's units: m for the EHS),
-    or `|u| > u_bound` (default 1e6, V for the EHS; the paper's BSC peaks near 6e4 V).
-    Checked after every accepted step."""
+    """Divergence bounds. A run stops early (code 1) when, after an accepted step, the
+    plant state leaves its valid region (`plant.diverged`), any state becomes
+    non-finite or `|x1 - x1d| > error_bound` (default 1.0, in the output's units: m
+    for the EHS). A run whose `|u|` on the metric grid exceeds `u_bound` (default 1e6,
+    V for the EHS; the paper's BSC peaks near 6e4 V) is flagged with code 1 after the
+    run (checking it during the run would cost a second controller evaluation per step)."""
 
     error_bound: float = eqx.field(static=True, default=1.0)
     u_bound: float = eqx.field(static=True, default=1e6)
