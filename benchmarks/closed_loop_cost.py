@@ -1,6 +1,6 @@
 """The cost of a closed-loop second: ehsjax single and batched, against scipy and compiled peers.
 
-    python benchmarks/closed_loop_cost.py [--quick] [--json OUT] [--repeat 3] [--batch-repeat 2]
+    python benchmarks/closed_loop_cost.py [--quick] [--json OUT] [--repeat 3] [--batch-repeat 1] [--one-chunk]
         [--loops pid,bsc,proposed-revised,proposed-valve] [--no-peers] [--no-compiled-peer]
 
 Everything is measured in one process (the fresh-process numbers in a child
@@ -16,8 +16,8 @@ process), on the default solver (`ehsjax.DEFAULT_SOLVER`), with wall
    defaults, seeded (microseconds per configuration-step = wall / sum of the
    members' steps, configurations per second, the lock-step waste).
 3. `proposed-revised`, `--n` (256) configurations x 2 s: the warm `sweep` with
-   `order="given"` and `order="pilot"` (chunks of 64), and with one chunk of all,
-   each with the lock-step waste it reports; and `simulate` one configuration at a
+   `order="given"` and `order="pilot"` (chunks of 64; with `--one-chunk` also one
+   chunk of all), each with the lock-step waste it reports; and `simulate` one configuration at a
    time (the unbatched loop) on the first `--unbatched` of them.
 4. The scipy peers: `scipy.integrate.solve_ivp` (LSODA, BDF, Radau, DOP853) on
    `numpy_peer.py`'s right-hand side with rtol and per-state `atol = rtol * S`
@@ -49,6 +49,7 @@ import time
 from pathlib import Path
 
 import jax
+import jax.monitoring
 import numpy as np
 
 import ehsjax as ej
@@ -144,8 +145,27 @@ def loop_costs(name, t1, n_batch, repeat, batch_repeat, seed):
     return {"single": single, "batched": batched}
 
 
-def big_sweep(n, t1, chunk, batch_repeat, seed, n_unbatched, repeat):
-    """`n` configurations of proposed-revised: sweep orders and chunking, and the unbatched loop."""
+class CompileWatch:
+    """Sums the compile durations jax reports (`jax.monitoring`) while active."""
+
+    def __init__(self):
+        self.total, self.active = 0.0, False
+        jax.monitoring.register_event_duration_secs_listener(self)
+
+    def __call__(self, event, duration, **kwargs):
+        if self.active and "compile" in event and "cache" not in event:
+            self.total += float(duration)
+
+
+WATCH = CompileWatch()
+
+
+def big_sweep(n, t1, chunk, batch_repeat, seed, n_unbatched, repeat, one_chunk):
+    """`n` configurations of proposed-revised: sweep orders and chunking, and the unbatched loop.
+
+    The chunk-`chunk` sweep was compiled by the per-loop batch of the same size and
+    horizon, so every call here is a warm call; `jax.monitoring` confirms it
+    (`compile_s_during_call`)."""
     plant, controller, reference = make_loop("proposed-revised")
     params = sample_gains(controller, SWEPT["proposed-revised"], n, seed)
     kw = dict(t1=t1, progress=None, with_margins=False)
@@ -155,17 +175,31 @@ def big_sweep(n, t1, chunk, batch_repeat, seed, n_unbatched, repeat):
         f"pilot, chunks of {chunk}": lambda: ej.sweep(plant, controller, params, reference, chunk_size=chunk,
                                                       order="pilot", **kw),
     }
-    if n > chunk:
+    if one_chunk and n > chunk:
         fns[f"given, one chunk of {n}"] = lambda: ej.sweep(plant, controller, params, reference, chunk_size=n,
                                                            order="given", **kw)
+        fns[f"given, one chunk of {n}"]()  # compile (a new chunk shape)
     log(f"[sweep {n} x {t1:g} s] {list(fns)}")
-    meas = interleaved(fns, batch_repeat, f"sweep {n}")
+    meas = {k: {"wall_s": [], "cpu_s": [], "compile_s": []} for k in fns}
+    for r in range(batch_repeat):
+        for k, f in fns.items():
+            WATCH.total, WATCH.active = 0.0, True
+            t0, c0 = time.perf_counter(), time.process_time()
+            res = f()
+            meas[k]["wall_s"].append(time.perf_counter() - t0)
+            meas[k]["cpu_s"].append(time.process_time() - c0)
+            WATCH.active = False
+            meas[k]["compile_s"].append(WATCH.total)
+            meas[k]["out"] = res
+            log(f"  sweep {n} {k}: {meas[k]['wall_s'][-1]:.1f} s wall, {meas[k]['cpu_s'][-1]:.1f} s cpu, "
+                f"compile during call {WATCH.total:.2f} s")
     rows = {}
     for k, m in meas.items():
         res = m["out"]
         w, c = median(m["wall_s"]), median(m["cpu_s"])
         rows[k] = {"warm_wall_s": w, "warm_cpu_s": c, "warm_wall_s_all": m["wall_s"], "warm_cpu_s_all": m["cpu_s"],
-                   "first_call_s": m["first_s"], "order": res.meta["order"], "chunk_size": res.meta["chunk_size"],
+                   "compile_s_during_call": m["compile_s"], "order": res.meta["order"],
+                   "chunk_size": res.meta["chunk_size"], "devices": res.meta["devices"],
                    "pilot": res.meta["pilot"], "lockstep_waste": {k2: v for k2, v in res.meta["lockstep_waste"].items()
                                                                  if k2 != "definition"},
                    "steps_per_config": res.meta["num_steps_per_config"], "sum_steps": float(np.sum(res.num_steps)),
@@ -187,7 +221,8 @@ def big_sweep(n, t1, chunk, batch_repeat, seed, n_unbatched, repeat):
     unb = {"configs": k_unb, "call": "ehsjax.simulate(plant, controller.with_gains(...), reference, t1) per "
            "configuration (default save_dt 1e-3 s)", "s_per_config_wall": median(walls),
            "s_per_config_cpu": median(cpus), "wall_s_all": walls, "cpu_s_all": cpus}
-    log(f"[unbatched] {k_unb} configs: median {unb['s_per_config_wall']:.3f} s wall, {unb['s_per_config_cpu']:.3f} s cpu")
+    log(f"[unbatched] {k_unb} configs: median {unb['s_per_config_wall']:.3f} s wall, "
+        f"{unb['s_per_config_cpu']:.3f} s cpu")
     return {"n_configs": n, "t1": t1, "swept": SWEPT["proposed-revised"], "spread": 0.2, "seed": seed,
             "rows": rows}, unb
 
@@ -235,7 +270,8 @@ def scipy_solve(method, rtol, t1, t_eval, e_ref, budget_s):
         row.update(status=f"failed: {e!r}"[:300], nfev=count[0])
     else:
         ok = bool(sol.success) and sol.y.shape[1] == len(t_eval)
-        row.update(status="ok" if ok else f"failed: {sol.message}", nfev=int(sol.nfev), njev=int(getattr(sol, "njev", 0)))
+        row.update(status="ok" if ok else f"failed: {sol.message}", nfev=int(sol.nfev),
+                   njev=int(getattr(sol, "njev", 0)))
         if ok:
             x1d = np.array([peer.reference(t, gains["reference"])[0] for t in t_eval])
             row["max_abs_e_minus_e_tight_m"] = float(np.max(np.abs(sol.y[0] - x1d - e_ref)))
@@ -473,17 +509,22 @@ def ratios_and_goals(out):
     sp = (out.get("scipy") or {}).get("peer")
     cp = (out.get("compiled_peer") or {}).get("peer")
     rat = {}
-    if best:
+    for label, row in (("default_sweep", given), ("fastest_sweep_row", best)):
+        if row is None:
+            continue
+        r = {"sweep_row": next(k for k, v in sw.items() if v is row)}
         for key in ("wall", "cpu"):
-            b = best[f"s_per_config_{key}"]
+            b = row[f"s_per_config_{key}"]
+            r[f"batched_s_per_config_{key}"] = b
             if sp:
-                rat[f"scipy_peer_over_batched_{key}"] = sp[f"{key}_s"] / b
+                r[f"scipy_peer_over_batched_{key}"] = sp[f"{key}_s"] / b
             if unb:
-                rat[f"unbatched_over_batched_{key}"] = unb[f"s_per_config_{key}"] / b
+                r[f"unbatched_over_batched_{key}"] = unb[f"s_per_config_{key}"] / b
             if cp:
-                rat[f"compiled_peer_over_batched_{key}"] = cp[f"{key}_s"] / b
-        rat["batched_row"] = next(k for k, r in sw.items() if r is best)
+                r[f"compiled_peer_over_batched_{key}"] = cp[f"{key}_s"] / b
+        rat[label] = r
     out["ratios"] = rat
+    rat = rat.get("default_sweep", {})
 
     def goal(name, value, limit, better="below"):
         met = None if value is None else (value <= limit if better == "below" else value >= limit)
@@ -501,6 +542,9 @@ def ratios_and_goals(out):
              GOALS["batched_vs_scipy_peer_per_config"], "above")
         goal(f"batched_vs_unbatched ({key})", rat.get(f"unbatched_over_batched_{key}"),
              GOALS["batched_vs_unbatched_per_config"], "above")
+    if out["settings"]["quick"]:
+        for v in g.values():
+            v["note"] = "--quick: measured at smaller sizes and horizons than the goal's"
     out["goals"] = g
 
 
@@ -516,7 +560,8 @@ def main(argv=None):
     ap.add_argument("--chunk-size", type=int, default=64)
     ap.add_argument("--unbatched", type=int, default=None, help="configurations run one at a time (default 8)")
     ap.add_argument("--repeat", type=int, default=None, help="warm rounds of single runs (default 3)")
-    ap.add_argument("--batch-repeat", type=int, default=None, help="warm rounds of batched runs (default 2)")
+    ap.add_argument("--batch-repeat", type=int, default=None, help="warm rounds of batched runs (default 1)")
+    ap.add_argument("--one-chunk", action="store_true", help="also time the big sweep as one chunk of all")
     ap.add_argument("--fresh-t1", type=float, default=4.0)
     ap.add_argument("--peer-search-t1", type=float, default=None, help="default 0.5 s (--quick 0.1)")
     ap.add_argument("--peer-t1", type=float, default=None, help="default = --t1")
@@ -539,7 +584,7 @@ def main(argv=None):
     chunk = min(a.chunk_size, 16 if q else a.chunk_size)
     n_unb = a.unbatched or (2 if q else 8)
     repeat = a.repeat or (1 if q else 3)
-    batch_repeat = a.batch_repeat or (1 if q else 2)
+    batch_repeat = a.batch_repeat or 1
     fresh_t1 = 1.0 if q and a.fresh_t1 == 4.0 else a.fresh_t1
     search_t1 = a.peer_search_t1 or (0.1 if q else 0.5)
     peer_t1 = a.peer_t1 or t1
@@ -548,7 +593,7 @@ def main(argv=None):
     out = {
         "command": " ".join(["python benchmarks/closed_loop_cost.py", *(sys.argv[1:] if argv is None else argv)]),
         "machine": machine_record(),
-        "settings": {"solver": ej.DEFAULT_SOLVER.describe(), "metric_dt": ej.DEFAULT_OPTIONS.metric_dt,
+        "settings": {"quick": q, "solver": ej.DEFAULT_SOLVER.describe(), "metric_dt": ej.DEFAULT_OPTIONS.metric_dt,
                      "loops": {n: LOOPS[n] for n in loops}, "t1": t1, "batch": n_batch, "sweep_n": n_big,
                      "chunk_size": chunk, "unbatched_configs": n_unb, "repeat": repeat, "batch_repeat": batch_repeat,
                      "fresh_process_t1": fresh_t1, "peer_search_t1": search_t1, "peer_t1": peer_t1,
@@ -560,7 +605,7 @@ def main(argv=None):
     }
     out["fresh_process"] = fresh_process(fresh_t1, 3 if not q else 1)
     out["loops"] = {name: loop_costs(name, t1, n_batch, repeat, batch_repeat, a.seed) for name in loops}
-    out["sweep"], out["unbatched"] = big_sweep(n_big, t1, chunk, batch_repeat, a.seed, n_unb, repeat)
+    out["sweep"], out["unbatched"] = big_sweep(n_big, t1, chunk, batch_repeat, a.seed, n_unb, repeat, a.one_chunk)
     if not a.no_peers or not a.no_compiled_peer:
         ref_long = reference_error(peer_t1)
         out["reference"] = {"long": ref_long[2]}

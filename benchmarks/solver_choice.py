@@ -10,7 +10,8 @@ the machine's load hits all of them alike); the median wall and CPU
 (`time.process_time`) seconds of the warm calls are reported with the steps and
 `max |e - e_tight|`, the largest difference of the error signal `x1 - x1d` on the
 1e-4 s metric grid from `ehsjax.REFERENCE_SOLVER` (Tsit5, rtol 1e-11, atol 1e-13,
-unscaled).
+unscaled), or, where that does not finish within its step budget (the order-4 valve
+plant), from Dopri8 at rtol = atol = 1e-12 on the scaled states (`TIGHT_SCALED`).
 
 The recommendation is the candidate with every loop within `--within` (1e-8 m) of
 the reference and the fewest total warm wall-seconds over the loops (the choice by
@@ -132,13 +133,33 @@ def is_default(solver) -> bool:
     return (solver.method, solver.rtol, solver.atol, solver.scaled) == (d.method, d.rtol, d.atol, d.scaled)
 
 
-def run_loop(name, cands, t1, repeat):
+# Where REFERENCE_SOLVER does not finish (the order-4 valve plant needs more than its
+# 4e6-step budget for 2 s), the tight reference is Dopri8 at 1e-12 on the scaled states,
+# as in tests/test_closed_loop.py (the two agree to about 1e-11 m where both finish).
+TIGHT_SCALED = ej.Solver("dopri8", dt=1e-8, rtol=1e-12, atol=1e-12, max_steps=2_000_000)
+
+
+def tight_reference(plant, controller, reference, t1, which="auto"):
+    """`(Simulation, record)` of the tight reference: `REFERENCE_SOLVER`, or where it
+    fails (`which="auto"`) or is not wanted (`which="scaled"`) `TIGHT_SCALED`."""
+    tries = {"auto": [ej.REFERENCE_SOLVER, TIGHT_SCALED], "unscaled": [ej.REFERENCE_SOLVER],
+             "scaled": [TIGHT_SCALED]}[which]
+    attempts = []
+    for solver in tries:
+        t0, c0 = time.perf_counter(), time.process_time()
+        ref = ej.simulate(plant, controller, reference, t1=t1, options=ej.Options(solver=solver), save_dt=t1)
+        attempts.append({"solver": solver.describe(), "steps": ref.stats["num_steps"], "result": ref.result,
+                         "wall_s_including_compile": time.perf_counter() - t0,
+                         "cpu_s_including_compile": time.process_time() - c0})
+        if ref.result == 0:
+            break
+    return ref, {"used": attempts[-1]["solver"], "attempts": attempts}
+
+
+def run_loop(name, cands, t1, repeat, which="auto"):
     plant, controller, reference = make_loop(name)
-    log(f"[{name}] tight reference ({ej.REFERENCE_SOLVER.text()}, t1 = {t1})")
-    t0, c0 = time.perf_counter(), time.process_time()
-    ref = ej.simulate(plant, controller, reference, t1=t1, options=ej.Options(solver=ej.REFERENCE_SOLVER), save_dt=t1)
-    ref_row = {"steps": ref.stats["num_steps"], "result": ref.result, "wall_s_including_compile":
-               time.perf_counter() - t0, "cpu_s_including_compile": time.process_time() - c0}
+    log(f"[{name}] tight reference ({which}, t1 = {t1})")
+    ref, ref_row = tight_reference(plant, controller, reference, t1, which)
     log(f"[{name}] reference: {ref_row}")
     fns = {k: (lambda s=s: ej.simulate(plant, controller, reference, t1=t1, options=ej.Options(solver=s)))
            for k, s in cands.items()}
@@ -192,6 +213,8 @@ def main(argv=None):
     ap.add_argument("--tols", default=None, help="rtol = atol values, default 1e-7,1e-8,3e-9,1e-9")
     ap.add_argument("--repeat", type=int, default=None, help="warm rounds (default 3; --quick 1)")
     ap.add_argument("--within", type=float, default=1e-8, help="accuracy required of every loop [m]")
+    ap.add_argument("--reference", choices=("auto", "unscaled", "scaled"), default="auto",
+                    help="auto: REFERENCE_SOLVER, Dopri8 1e-12 on the scaled states where it does not finish")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     t1 = a.t1 if a.t1 is not None else (0.5 if a.quick else 2.0)
@@ -207,7 +230,8 @@ def main(argv=None):
         "command": " ".join(["python benchmarks/solver_choice.py", *(sys.argv[1:] if argv is None else argv)]),
         "machine": machine_record(),
         "settings": {"t1": t1, "loops": {n: LOOPS[n] for n in loops}, "candidates": {k: s.describe() for k, s in
-                     cands.items()}, "reference": ej.REFERENCE_SOLVER.describe(), "metric_dt": 1e-4,
+                     cands.items()}, "reference": ej.REFERENCE_SOLVER.describe(),
+                     "reference_fallback": TIGHT_SCALED.describe(), "reference_rule": a.reference, "metric_dt": 1e-4,
                      "within_m": a.within, "repeat": repeat, "current_default": ej.DEFAULT_SOLVER.describe(),
                      "timed_call": "ehsjax.simulate(plant, controller, reference, t1, options=Options(solver=...)) "
                                    "with the default save_dt 1e-3 s (what a user's call costs)",
@@ -215,7 +239,7 @@ def main(argv=None):
         "references": {}, "rows": [],
     }
     for name in loops:
-        ref_row, rows = run_loop(name, cands, t1, repeat)
+        ref_row, rows = run_loop(name, cands, t1, repeat, a.reference)
         out["references"][name] = ref_row
         out["rows"] += rows
     summary, by_wall, by_cpu = recommend(out["rows"], loops, cands, a.within)

@@ -1,7 +1,7 @@
 """Where one solver step's time goes, for one configuration and for a vmapped batch.
 
     python benchmarks/step_cost.py [--quick] [--loop proposed-revised] [--methods dopri8,tsit5]
-        [--dt 1e-5] [--steps 20000] [--batch 64] [--batch-steps 4000] [--repeat 3] [--json OUT]
+        [--dt 1e-5] [--steps 10000] [--batch 64] [--batch-steps 2000] [--repeat 3] [--json OUT]
 
 Every variant integrates the same closed loop (the flat scaled vector `z = y / S`,
 with `S` from `plant.state_scale()` and `controller.state_scale(plant, reference)`,
@@ -9,17 +9,25 @@ right-hand side `ehsjax.vector_field`) over the same number of fixed steps `dt`,
 the time per step of each variant is comparable; each row adds one piece of what
 `ehsjax.simulate` and `ehsjax.sweep` do per step:
 
-| row | what runs |
-|---|---|
-| `rhs pytree` | `ehsjax.vector_field` on the `(plant state, controller state)` pytree, jitted, in a `lax.fori_loop` (per evaluation) |
-| `rhs flat scaled` | the same behind the flat scaled wrapper (unravel `z * S`, ravel, divide by `S`) |
-| `stages (own RK)` | a hand-written fixed-step Runge-Kutta with the method's tableau in a `lax.fori_loop`: stage count x RHS and the stage sums, nothing else |
-| `diffrax fixed` | `diffrax.diffeqsolve`, `ConstantStepSize`, final state only, no event |
-| `+ step-size control` | `PIDController` (error estimate, norm, step proposal) with `dtmin = dtmax = dt`: the same steps, all accepted |
-| `+ metric grid` | saving `(e, u)` on the 1e-4 s metric grid (`SubSaveAt(ts, fn)`: dense interpolation and one controller evaluation per grid point) |
-| `(+ step-size control) + a grid point every step` | the saving with one grid point per step (the density of the adaptive runs, whose steps are near 1e-4 s): the price of one saved point |
-| `+ event` | the divergence event on the plant state and the error (no controller evaluation) |
-| `ehsjax.simulate` / `ehsjax.sweep` | the package's own call with `Solver(method, dt)` (fixed step): its rollout is the `+ event` row, plus, for `simulate`, the 1e-3 s trajectory and diagnostics |
+- `rhs pytree`: `ehsjax.vector_field` on the `(plant state, controller state)`
+  pytree, jitted, in a `lax.fori_loop` (per evaluation);
+- `rhs flat scaled`: the same behind the flat scaled wrapper (unravel `z * S`,
+  ravel, divide by `S`);
+- `stages (own RK)`: a hand-written fixed-step Runge-Kutta with the method's
+  tableau in a `lax.fori_loop`: stage count x RHS and the stage sums, nothing else;
+- `diffrax fixed`: `diffrax.diffeqsolve`, `ConstantStepSize`, final state only, no event;
+- `+ step-size control`: `PIDController` (error estimate, norm, step proposal) with
+  `dtmin = dtmax = dt`: the same steps, all accepted;
+- `+ metric grid`: saving `(e, u)` on the 1e-4 s metric grid (`SubSaveAt(ts, fn)`:
+  dense interpolation and one controller evaluation per grid point);
+- `(+ step-size control) + a grid point every step`: the same saving with one grid
+  point per step (the density of the adaptive runs, whose steps are near 1e-4 s):
+  the price of one saved point;
+- `+ event`: the divergence event on the plant state and the error (no controller
+  evaluation);
+- `ehsjax.simulate` / `ehsjax.sweep`: the package's own call with `Solver(method, dt)`
+  (fixed step): its rollout is the `+ event` row, plus, for `simulate`, the 1e-3 s
+  trajectory and diagnostics.
 
 The batch rows `vmap` the same functions over `--batch` configurations (gains
 +-20 % around the defaults, seeded) on one device; `ehsjax.sweep` runs them as the
@@ -188,7 +196,8 @@ def batch_fns(plant, controller, reference, method, dt, n_steps, names, values):
     devs = jax.local_devices()
     calls[f"ehsjax.sweep ({len(devs)} devices, pmap)"] = lambda: ej.sweep(plant, controller, params, reference, **kw)
     if len(devs) > 1:
-        calls["ehsjax.sweep (1 device)"] = lambda: ej.sweep(plant, controller, params, reference, devices=devs[:1], **kw)
+        calls["ehsjax.sweep (1 device)"] = lambda: ej.sweep(plant, controller, params, reference, devices=devs[:1],
+                                                            **kw)
     return calls
 
 
@@ -240,18 +249,18 @@ def main(argv=None):
     ap.add_argument("--loop", default="proposed-revised", choices=list(LOOPS))
     ap.add_argument("--methods", default=None, help="default dopri8,tsit5 (--quick: dopri8)")
     ap.add_argument("--dt", type=float, default=1e-5, help="fixed step [s]")
-    ap.add_argument("--steps", type=int, default=None, help="steps of the single runs (default 20000)")
+    ap.add_argument("--steps", type=int, default=None, help="steps of the single runs (default 10000)")
     ap.add_argument("--batch", type=int, default=None, help="configurations of the batch (default 64)")
-    ap.add_argument("--batch-steps", type=int, default=None, help="steps of the batched runs (default 4000)")
+    ap.add_argument("--batch-steps", type=int, default=None, help="steps of the batched runs (default 2000)")
     ap.add_argument("--repeat", type=int, default=None, help="warm rounds (default 3; --quick 1)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
     q = a.quick
     methods = (a.methods or ("dopri8" if q else "dopri8,tsit5")).split(",")
-    n_single = a.steps or (4000 if q else 20000)
+    n_single = a.steps or (4000 if q else 10000)
     n_batch = a.batch or (16 if q else 64)
-    n_bsteps = a.batch_steps or (1000 if q else 4000)
+    n_bsteps = a.batch_steps or (1000 if q else 2000)
     repeat = a.repeat if a.repeat is not None else (1 if q else 3)
     plant, controller, reference = make_loop(a.loop)
     names = SWEPT[a.loop]

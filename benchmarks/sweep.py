@@ -158,7 +158,8 @@ def main(argv=None):
             sims[i] = ej.simulate(plant, c, reference, t1=t1)
         pp, gains = peer.peer_parameters(plant, c, reference)
         S = peer.state_scale(plant, c, reference, a.controller)
-        r = peer.simulate_numpy(a.controller, pp, gains, t1, rtol=1e-8, atol=1e-8 * S, method="LSODA", t_eval=sims[i].t_metric)
+        r = peer.simulate_numpy(a.controller, pp, gains, t1, rtol=1e-8, atol=1e-8 * S, method="LSODA",
+                                t_eval=sims[i].t_metric)
         rec = {"config": i, "method": "LSODA", "rtol": 1e-8, "atol": "rtol * S", "wall_s": r["wall_s"],
                "nfev": r["nfev"], "success": r["success"]}
         if r["success"] and sims[i].result == 0:
