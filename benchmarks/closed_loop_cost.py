@@ -292,19 +292,19 @@ def scipy_peers(search_t1, t1, methods, rtols, budget_search, budget, ref_short,
         if not ok:
             timed.append({"method": m, "status": f"no rtol in {list(rtols)} reached {WITHIN:g} m on {search_t1:g} s"})
             continue
-        best = min(ok, key=lambda r: r["cpu_s"])
-        tighter = [r for r in rtols if r < best["rtol"]]
-        for rtol in [best["rtol"], *tighter]:
-            row = scipy_solve(m, rtol, t1, ts_l, e_l, budget)
-            row["chosen_from_search"] = rtol == best["rtol"]
+        # every setting the search passed, fastest first: the short horizon's ranking
+        # need not hold on the long one (LSODA at 1e-7 is the fastest on 0.5 s and
+        # slower than at 1e-8 on 2 s), and the peer must be the fastest on the long one
+        for r in sorted(ok, key=lambda r: r["cpu_s"]):
+            row = scipy_solve(m, r["rtol"], t1, ts_l, e_l, budget)
+            row["search_rank_by_cpu"] = 1 + sorted(ok, key=lambda x: x["cpu_s"]).index(r)
             timed.append(row)
-            if row["within"] or not row["status"].startswith("ok"):
-                break
     ok = [r for r in timed if r.get("within")]
     fastest = min(ok, key=lambda r: r["cpu_s"]) if ok else None
     return {"search": search, "timed": timed, "peer": fastest,
-            "rule": f"per method the search's fastest rtol (CPU s) within {WITHIN:g} m on {search_t1:g} s, timed on "
-                    f"{t1:g} s (a tighter rtol if it fails there); the peer: the fastest such run (CPU s)"}
+            "rule": f"per method every rtol within {WITHIN:g} m on {search_t1:g} s is timed on {t1:g} s; "
+                    f"the peer: the fastest (CPU s: scipy runs on one core) run on "
+                    f"{t1:g} s within {WITHIN:g} m"}
 
 
 # ---- the compiled peer ---------------------------------------------------------------------

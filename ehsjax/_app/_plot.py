@@ -570,35 +570,42 @@ def fig_montecarlo(mc, metric: str = "max_abs_error_steady"):
 
 
 def fig_scenario(cert):
-    """A scenario certificate: the distribution of the smallest spec margin over
-    the samples (violations left of 0, failed runs at the clip value), and the
-    smallest margin against each drawn parameter's position in its box."""
-    m = np.asarray(cert.smallest)
+    """A scenario certificate: the distribution of each spec margin over the samples
+    (violations left of 0; failed runs are counted in the title), and the margin
+    that varies most over the samples against each drawn parameter's position in
+    its box (a margin that binds equally for every plant says nothing about which
+    parameter matters)."""
     failed = np.asarray(cert.result) != 0
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     ax = axes[0]
-    ok_v = m[~failed]
-    if ok_v.size:
-        ax.hist(ok_v, bins=max(5, min(40, int(np.sqrt(ok_v.size)) + 1)), color="tab:purple", alpha=0.8,
-                label=f"finished runs ({ok_v.size})")
-    ax.axvline(0.0, color="r", lw=1.2, label="spec bound (margin 0)")
-    if "smallest_margin" in cert.nominal:
-        ax.axvline(cert.nominal["smallest_margin"], color="k", ls="--", lw=1, label="nominal plant")
-    ax.set_xlabel("smallest spec margin [-] (1 - value/bound; < 0 violates)")
+    conds = [k for k in cert.margins if k != "stable"]
+    for k in conds + ["smallest"]:
+        v = (np.asarray(cert.smallest) if k == "smallest" else np.asarray(cert.margins[k]))[~failed]
+        if v.size:
+            ax.hist(v, bins=max(5, min(40, int(np.sqrt(v.size)) + 1)), alpha=0.5 if k != "smallest" else 0.9,
+                    histtype="stepfilled" if k != "smallest" else "step", lw=1.5,
+                    label="smallest margin" if k == "smallest" else k)
+    ax.axvline(0.0, color="r", lw=1.2, label="bound (margin 0)")
+    ax.set_xlabel("spec margin [-] (1 - value/bound; < 0 violates)")
     ax.set_ylabel("samples")
     ax.legend(fontsize=7)
     ax.set_title(f"{cert.n_violations} of {cert.n_samples} violate ({int(failed.sum())} failed runs); "
                  f"eps_k = {cert.epsilon_bound:.3g} at beta = {cert.beta:g}", fontsize=9)
     ax = axes[1]
+    ok = ~failed
+    spread = {k: float(np.ptp(np.asarray(cert.margins[k])[ok])) if ok.any() else 0.0 for k in conds}
+    show = max(spread, key=spread.get) if conds else "stable"
+    m = np.asarray(cert.margins[show])
     for name, (lo, hi) in cert.box.items():
         pos = (np.asarray(cert.params[name]) - lo) / (hi - lo) if hi > lo else np.full(m.shape, 0.5)
         ax.scatter(pos, m, s=8, alpha=0.6, label=name)
-    ax.axhline(0.0, color="r", lw=1.2)
+    if np.min(m) < 0:  # else the bound stays out of view, so the spread of the margins shows
+        ax.axhline(0.0, color="r", lw=1.2)
     ax.set_xlabel("position in the box [-] (0 = lo, 1 = hi)")
-    ax.set_ylabel("smallest spec margin [-]")
+    ax.set_ylabel(f"margin {show} [-]")
     ax.legend(fontsize=7, ncol=2)
     ctrl = cert.meta.get("controller", "")
-    ax.set_title(f"{ctrl}: margin against each parameter (t1 = {cert.meta.get('t1', float('nan')):g} s)", fontsize=9)
+    ax.set_title(f"{ctrl}, t1 = {cert.meta.get('t1', float('nan')):g} s: the most varying margin", fontsize=9)
     fig.tight_layout()
     return fig
 

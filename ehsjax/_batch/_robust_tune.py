@@ -82,15 +82,18 @@ class RobustTuneResult:
         a, b = self.certificate_initial, self.certificate_tuned
         if a is None or b is None:
             return None
-        return {
-            "n_fresh_samples": a.n_samples,
-            "initial": {"worst_smallest_margin": a.worst["smallest_margin"], "n_violations": a.n_violations,
-                        "epsilon_bound": a.epsilon_bound,
-                        "worst_max_abs_error_steady": a.worst["metrics"]["max_abs_error_steady"]},
-            "tuned": {"worst_smallest_margin": b.worst["smallest_margin"], "n_violations": b.n_violations,
-                      "epsilon_bound": b.epsilon_bound,
-                      "worst_max_abs_error_steady": b.worst["metrics"]["max_abs_error_steady"]},
-        }
+
+        def one(c):
+            return {
+                "worst_smallest_margin": c.worst["smallest_margin"],
+                "worst_margin_per_condition": {k: float(np.min(v)) for k, v in c.margins.items()},
+                "worst_metric": {k: float(np.max(c.metrics[k])) for k in c.spec.bounds},
+                "n_violations": c.n_violations,
+                "epsilon_bound": c.epsilon_bound,
+                "statement": c.statement,
+            }
+
+        return {"n_fresh_samples": a.n_samples, "fresh_seed": a.seed, "initial": one(a), "tuned": one(b)}
 
     def to_dict(self) -> dict:
         """Strict JSON (non-finite values as null, counted in `notes`)."""
