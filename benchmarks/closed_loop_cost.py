@@ -33,9 +33,9 @@ process), on the default solver (`ehsjax.DEFAULT_SOLVER`), with wall
    LSODA and DOP853 in the scaled coordinates `y / S` with `atol = rtol` (the same
    error test as per-state `atol = rtol * S`).
 
-The ratios (scipy peer / batched ehsjax per configuration, unbatched / batched)
-and the goals are printed at the end and kept in the JSON with every setting,
-the machine and the versions.
+The ratios (scipy peer / batched ehsjax per configuration, unbatched / batched,
+compiled peer / batched) and the headline numbers are printed at the end and
+kept in the JSON with every setting, the machine and the versions.
 """
 
 from __future__ import annotations
@@ -59,13 +59,6 @@ sys.path.insert(0, str(HERE))
 import numpy_peer as peer  # noqa: E402
 from solver_choice import LOOPS, SWEPT, interleaved, log, machine_record, make_loop, median, sample_gains  # noqa: E402
 
-GOALS = {
-    "warm_4s_simulate_s": 0.5,
-    "first_call_4s_simulate_s": 15.0,
-    "sweep_256x2s_s": 20.0,
-    "batched_vs_scipy_peer_per_config": 100.0,
-    "batched_vs_unbatched_per_config": 5.0,
-}
 WITHIN = 1e-8  # m: accuracy every peer setting must reach against the tight reference
 PEER_METHODS = ("LSODA", "BDF", "Radau", "DOP853")
 PEER_RTOLS = (1e-7, 1e-8, 1e-9)
@@ -499,8 +492,7 @@ def _numba_proposed(nb, pp, c, S):
 
 
 # ---- summary -------------------------------------------------------------------------------
-def ratios_and_goals(out):
-    g = {}
+def ratios_and_headline(out):
     fr = out.get("fresh_process", {})
     sw = out.get("sweep", {}).get("rows", {})
     given = next((r for k, r in sw.items() if k.startswith("given, chunks")), None)
@@ -526,26 +518,14 @@ def ratios_and_goals(out):
     out["ratios"] = rat
     rat = rat.get("default_sweep", {})
 
-    def goal(name, value, limit, better="below"):
-        met = None if value is None else (value <= limit if better == "below" else value >= limit)
-        g[name] = {"goal": limit, "measured": value, "met": met, "better": better}
-
-    goal("warm_4s_simulate_s (wall)", fr.get("warm_wall_s"), GOALS["warm_4s_simulate_s"])
-    goal("warm_4s_simulate_s (cpu)", fr.get("warm_cpu_s"), GOALS["warm_4s_simulate_s"])
-    goal("first_call_4s_simulate_s (wall)", fr.get("first_call_s"), GOALS["first_call_4s_simulate_s"])
-    goal("first_call_4s_simulate_s (cpu)", fr.get("first_call_cpu_s"), GOALS["first_call_4s_simulate_s"])
-    goal("sweep_256x2s_s (wall, given order)", given["warm_wall_s"] if given else None, GOALS["sweep_256x2s_s"])
-    goal("sweep_256x2s_s (cpu / 2 cores, given order)", given["warm_cpu_s"] / 2 if given else None,
-         GOALS["sweep_256x2s_s"])
-    for key in ("wall", "cpu"):
-        goal(f"batched_vs_scipy_peer ({key})", rat.get(f"scipy_peer_over_batched_{key}"),
-             GOALS["batched_vs_scipy_peer_per_config"], "above")
-        goal(f"batched_vs_unbatched ({key})", rat.get(f"unbatched_over_batched_{key}"),
-             GOALS["batched_vs_unbatched_per_config"], "above")
-    if out["settings"]["quick"]:
-        for v in g.values():
-            v["note"] = "--quick: measured at smaller sizes and horizons than the goal's"
-    out["goals"] = g
+    out["headline"] = {
+        "warm_simulate_s": {"t1": fr.get("t1"), "wall": fr.get("warm_wall_s"), "cpu": fr.get("warm_cpu_s")},
+        "first_call_simulate_s": {"t1": fr.get("t1"), "wall": fr.get("first_call_s"), "cpu": fr.get("first_call_cpu_s"),
+                                  "import_wall": fr.get("import_s")},
+        "sweep_s": {"n": out.get("sweep", {}).get("n_configs"), "t1": out.get("sweep", {}).get("t1"),
+                    "wall": given["warm_wall_s"] if given else None, "cpu": given["warm_cpu_s"] if given else None},
+        "ratios_default_sweep": rat,
+    }
 
 
 def main(argv=None):
@@ -601,7 +581,6 @@ def main(argv=None):
                      "peer_search_budget_s": a.peer_search_budget, "within_m": WITHIN, "seed": a.seed,
                      "gains": "uniform +-20 % around each loop's defaults (solver_choice.SWEPT)",
                      "statistic": "median of the warm rounds; wall = perf_counter, cpu = process_time (all threads)"},
-        "goals_definition": GOALS,
     }
     out["fresh_process"] = fresh_process(fresh_t1, 3 if not q else 1)
     out["loops"] = {name: loop_costs(name, t1, n_batch, repeat, batch_repeat, a.seed) for name in loops}
@@ -616,16 +595,14 @@ def main(argv=None):
                                    ref_short, ref_long)
     if not a.no_compiled_peer:
         out["compiled_peer"] = compiled_peer(peer_t1, ref_long[0], ref_long[1], PEER_RTOLS)
-    ratios_and_goals(out)
+    ratios_and_headline(out)
     out["total_wall_s"] = time.perf_counter() - started
     text = json.dumps(out, indent=2, default=float)
     print(text)
     if a.json:
         with open(a.json, "w") as f:
             f.write(text + "\n")
-    log("ratios: " + json.dumps(out["ratios"]))
-    for k, v in out["goals"].items():
-        log(f"goal {k}: {v}")
+    log("headline: " + json.dumps(out["headline"]))
 
 
 if __name__ == "__main__":
