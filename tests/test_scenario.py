@@ -146,7 +146,8 @@ def test_certificate_is_reproducible_and_strict_json(loop):
     assert a.worst["smallest_margin"] == pytest.approx(float(a.smallest.min()))
     assert a.nominal["params"]["m"] == pytest.approx(0.327)
     doc = _strict_loads(json.dumps(a.to_dict(), allow_nan=False))
-    assert len(doc["samples"]) == 4 and doc["seed"] == 3 and doc["how"]["solver"]["method"] == ehsjax.DEFAULT_SOLVER.method
+    assert len(doc["samples"]) == 4 and doc["seed"] == 3
+    assert doc["how"]["solver"]["method"] == ehsjax.DEFAULT_SOLVER.method
 
 
 def test_tiny_e_max_gives_k_equal_to_n(loop):
@@ -203,6 +204,13 @@ def test_falsifier_finds_a_margin_no_better_than_random(loop):
     for k, (lo, hi) in f.box.items():
         assert lo <= f.worst["params"][k] <= hi
     _strict_loads(json.dumps(f.to_dict(), allow_nan=False))
+    import matplotlib.pyplot as plt
+
+    from ehsjax.plot import fig_falsification, fig_scenario
+
+    for fig in (fig_scenario(cert), fig_falsification(f)):
+        assert len(fig.axes) >= 2
+        plt.close(fig)
 
 
 def test_surrogate_bounds_the_maximum():

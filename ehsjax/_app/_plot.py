@@ -579,10 +579,13 @@ def fig_scenario(cert):
     fig, axes = plt.subplots(1, 2, figsize=(11, 4))
     ax = axes[0]
     conds = [k for k in cert.margins if k != "stable"]
-    for k in conds + ["smallest"]:
-        v = (np.asarray(cert.smallest) if k == "smallest" else np.asarray(cert.margins[k]))[~failed]
-        if v.size:
-            ax.hist(v, bins=max(5, min(40, int(np.sqrt(v.size)) + 1)), alpha=0.5 if k != "smallest" else 0.9,
+    values = {k: (np.asarray(cert.smallest) if k == "smallest" else np.asarray(cert.margins[k]))[~failed]
+              for k in conds + ["smallest"]}
+    if (~failed).any():
+        edges = np.histogram_bin_edges(np.concatenate(list(values.values())),
+                                       bins=max(5, min(40, int(np.sqrt((~failed).sum())) + 1)))
+        for k, v in values.items():  # one set of bins for every margin, so the bars compare
+            ax.hist(v, bins=edges, alpha=0.5 if k != "smallest" else 0.9,
                     histtype="stepfilled" if k != "smallest" else "step", lw=1.5,
                     label="smallest margin" if k == "smallest" else k)
     ax.axvline(0.0, color="r", lw=1.2, label="bound (margin 0)")

@@ -22,9 +22,10 @@ HELP = ("stability conditions (72), Gamma1, Gamma2, C (69), Tc (70), bound (71);
 # Default spec of `--scenario` (EHS units), from the nominal proposed-revised run on the
 # paper preset at t1 = 2 s (steady window [1, 2] s; the same to 4 digits with Tsit5 at
 # rtol 1e-9 / atol 1e-11 and with the scaled Dopri8 at rtol = atol = 1e-9):
-# steady max |e| = 4.604e-7 m, peak |u| = 101.83 V (at t = 0, for every plant of the box). e_max = 5e-6 m is about 10x that
-# error (room for a +-20% plant while still far below the PID's 5e-4 m); u_max = 200 V
-# is about 2x the peak input (the valve's input range is not given in the paper).
+# steady max |e| = 4.604e-7 m, peak |u| = 101.83 V (at t = 0, for every plant of the box).
+# e_max = 5e-6 m is about 10x that error (room for a +-20% plant while still far below
+# the PID's 5e-4 m); u_max = 200 V is about 2x the peak input (the paper gives no valve
+# input range). Measured over the +-20% box (N = 688): max |e| <= 4.78e-7 m.
 DEFAULT_E_MAX = 5e-6
 DEFAULT_U_MAX = 200.0
 SCENARIO_DEFAULTS = {"epsilon": 0.01, "beta": 1e-3, "spread": 0.2, "params": ",".join(SCENARIO_PARAMETERS),
