@@ -1,7 +1,6 @@
 """Beyond the paper: sampled-data control (ZOH, noise), the order-4 EHS with spool
 dynamics and the n = 4 proposed controller, Monte Carlo robustness."""
 
-import argparse
 import json
 
 import jax
