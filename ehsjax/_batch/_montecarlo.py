@@ -85,12 +85,14 @@ def summarise(res: SweepResult) -> dict:
 
 def montecarlo(plant, controller, samples: int, spread: float = 0.2, seed: int = 0, t1: float = 3.0, *,
                reference=None, names=None, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64,
-               progress=None, checkpoint=None, resume: bool = False) -> MonteCarloResult:
+               progress=None, checkpoint=None, resume: bool = False, sampled=None) -> MonteCarloResult:
     """Draw `samples` plants with `names` uniform in `+-spread` around `plant`'s
     values, run them all with `controller` (one batched `ehsjax.sweep`), and
     summarise: fraction stable and quantiles `QUANTILES` of the steady maximum and
     RMS errors over the stable samples (steady window `[2, t1]`, or `[t1/2, t1]`).
-    `names` default: `plant.uncertain_parameters()` (`MC_PARAMETERS` for the EHS)."""
+    `names` default: `plant.uncertain_parameters()` (`MC_PARAMETERS` for the EHS).
+    `sampled` (an `ehsjax.SampledLoop`): every sample runs that digital sampled loop
+    (as `ehsjax.sweep(..., sampled=)` does; `sweep.meta["sampled_loop"]` records it)."""
     samples, spread = check_montecarlo(samples, spread)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ValueError(f"seed must be a non-negative integer; got seed={seed!r}")
@@ -100,6 +102,6 @@ def montecarlo(plant, controller, samples: int, spread: float = 0.2, seed: int =
     params = random_samples(box, samples, int(seed))
     res = sweep(plant, controller, params, reference, t1, options=options, chunk_size=chunk_size, progress=progress,
                 checkpoint=checkpoint, resume=resume,
-                with_margins=False)
+                with_margins=False, sampled=sampled)
     res.meta["montecarlo_box"] = {k: list(v) for k, v in box.items()}
     return MonteCarloResult(res, summarise(res), spread, int(seed))

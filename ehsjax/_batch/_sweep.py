@@ -18,6 +18,8 @@ from .._core._result import Result
 from .._core._results import RESULT_CODES
 from .._loop._continuous import rollout
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
+from .._loop._sampled import interval_budget
+from .._loop._sampled_loop import SampledLoop
 from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
 from ._checkpoint import Checkpoint, check_folder
@@ -59,16 +61,20 @@ class SweepResult(Result):
 
 
 @eqx.filter_jit
-def _batched(plant, controller, reference, spec, values, horizon, ts_metric, options, t1):
+def _batched(plant, controller, reference, spec, values, horizon, ts_metric, options, t1, sampled=None):
     # `horizon` (traced) is where the integration stops: `t1` for the sweep, shorter for
     # its pilot, which so reuses the same compiled function; `t1` (static) fixes the
-    # windows and the step budget.
+    # windows and the step budget. `sampled` (static, a checked `SampledLoop`): every
+    # member runs the sampled loop of `simulate_sampled` instead (its own metric grid;
+    # `horizon` and `ts_metric` unused, the pilot is not offered).
     steady, transient_end = options.windows(t1)
     budget = options.solver.steps_budget(t1)
     ts_metric = jnp.minimum(ts_metric, horizon)
 
     def one(v):
         p, c = configure(plant, controller, spec, v)
+        if sampled is not None:
+            return sampled.metrics(p, c, reference, t1, options)
         _, em, code, stats = rollout(p, c, reference, horizon, None, ts_metric, options, max_steps=budget)
         m = compute_metrics(ts_metric, em[:, 0], em[:, 1], code, steady=steady, transient_end=transient_end)
         return m, code, stats["num_steps"]
@@ -84,7 +90,8 @@ def _columns(plant, controller, params):
     cols = [np.asarray(params[n], dtype=np.float64).ravel() for n in names]
     lengths = {len(c) for c in cols}
     if len(lengths) != 1:
-        raise ValueError(f"swept parameters need equal lengths; got { {n: len(c) for n, c in zip(names, cols, strict=True)} }")
+        sizes = {n: len(c) for n, c in zip(names, cols, strict=True)}
+        raise ValueError(f"swept parameters need equal lengths; got {sizes}")
     n = lengths.pop()
     if n > MAX_CONFIGS:
         raise ValueError(f"{n} configurations exceed the limit of {MAX_CONFIGS}")
@@ -100,7 +107,8 @@ def _chunking(n, chunk_size, n_dev, n_metric):
     if chunk_bytes > MAX_CHUNK_BYTES:
         raise ValueError(
             f"a chunk of {chunk} configurations x {n_metric} samples needs about "
-            f"{chunk_bytes / 2**30:.1f} GiB (limit {MAX_CHUNK_BYTES / 2**30:.0f} GiB); lower chunk_size or raise metric_dt"
+            f"{chunk_bytes / 2**30:.1f} GiB (limit {MAX_CHUNK_BYTES / 2**30:.0f} GiB); lower chunk_size or raise "
+            "metric_dt"
         )
     return chunk, int(math.ceil(n / chunk))
 
@@ -109,20 +117,20 @@ def _chunking(n, chunk_size, n_dev, n_metric):
 def _pmapped(n_dev):
     # One process-wide pmapped function per device count: its compile cache is keyed
     # on the (static) plant/controller structure and the array shapes, as `_batched`'s is.
-    return eqx.filter_pmap(_batched, in_axes=(None, None, None, None, 0, None, None, None, None))
+    return eqx.filter_pmap(_batched, in_axes=(None, None, None, None, 0, None, None, None, None, None))
 
 
-def _run_one_chunk(plant, controller, reference, spec, v, t1, ts_metric, options, devices, horizon):
+def _run_one_chunk(plant, controller, reference, spec, v, t1, ts_metric, options, devices, horizon, sampled=None):
     """One chunk: vmapped on one device, or split over several with `pmap` of vmapped shares
     (jit + NamedSharding runs the shares one after the other on CPU; pmap runs them at once)."""
     n_dev = len(devices)
     if n_dev == 1:
         out = _batched(plant, controller, reference, tuple(spec), jax.device_put(jnp.asarray(v), devices[0]),
-                       jnp.asarray(horizon, jnp.float64), ts_metric, options, t1)
+                       jnp.asarray(horizon, jnp.float64), ts_metric, options, t1, sampled)
     else:
         vv = jnp.asarray(v).reshape((n_dev, -1) + v.shape[1:])
         out = _pmapped(n_dev)(plant, controller, reference, tuple(spec), vv, jnp.asarray(horizon, jnp.float64),
-                              ts_metric, options, t1)
+                              ts_metric, options, t1, sampled)
         out = jax.tree_util.tree_map(lambda a: a.reshape((-1,) + a.shape[2:]), out)
     return jax.tree_util.tree_map(np.asarray, jax.block_until_ready(out))
 
@@ -140,7 +148,7 @@ def lockstep_waste(steps: np.ndarray, chunk: int) -> float:
 
 
 def _run_chunks(plant, controller, reference, spec, values, t1, ts_metric, options, chunk, devices, progress,
-                checkpoint=None, horizon=None):
+                checkpoint=None, horizon=None, sampled=None):
     horizon = t1 if horizon is None else horizon
     n = len(values)
     n_chunks = int(math.ceil(n / chunk))
@@ -155,7 +163,7 @@ def _run_chunks(plant, controller, reference, spec, values, t1, ts_metric, optio
         out = checkpoint.load(i, chunk) if checkpoint is not None else None
         if out is None:
             out = _run_one_chunk(plant, controller, reference, spec, values_p[i * chunk:(i + 1) * chunk], t1,
-                                 ts_metric, options, devices, horizon)
+                                 ts_metric, options, devices, horizon, sampled)
             if checkpoint is not None:
                 checkpoint.save(i, out)
             if t_first is None:
@@ -187,22 +195,10 @@ def _pilot_order(plant, controller, reference, spec, values, t1, ts_metric, opti
 PILOT_T1 = 0.1
 
 
-def sweep(
-    plant,
-    controller,
-    params: dict[str, np.ndarray],
-    reference=None,
-    t1: float = 2.0,
-    *,
-    options: Options = DEFAULT_OPTIONS,
-    chunk_size: int = 64,
-    devices=None,
-    progress=None,
-    with_margins: bool = True,
-    order: str = "given",
-    checkpoint=None,
-    resume: bool = False,
-) -> SweepResult:
+def sweep(plant, controller, params: dict[str, np.ndarray], reference=None, t1: float = 2.0, *,
+          options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, devices=None, progress=None,
+          with_margins: bool = True, order: str = "given", checkpoint=None, resume: bool = False,
+          sampled=None) -> SweepResult:
     """Run every configuration in `params` (name -> equal-length arrays of values).
 
     Names are the controller's gain names (`kappa1`, `omega3`, ...) or the plant's
@@ -228,67 +224,135 @@ def sweep(
     settings from its finished chunks (the answer is identical to an uninterrupted
     run). The folder is removed by the caller once the final result is saved.
 
+    `sampled` (a [`SampledLoop`][ehsjax.SampledLoop]): every configuration runs the
+    digital sampled loop of [`simulate_sampled`][ehsjax.simulate_sampled] instead of
+    the continuous one: the [`DigitalController`][ehsjax.DigitalController] step of
+    `discretize` (rebuilt from each configuration's gains and plant), zero-order
+    hold on `u`, the plant integrated by `options.solver` between samples, with the
+    loop's delay, quantiser, noise and input limit; metrics on its grid (`t=0` plus
+    `ceil(Ts/metric_dt)` points per interval), `meta["sampled_loop"]` says which
+    loop. A member that diverges or exhausts its per-interval step budget is flagged
+    in `result` and does zero-length samples from there on. The pilot order is
+    not offered with it.
+
     `progress`, if given, is called as `progress(done, total)` after every chunk
     (configurations finished so far, all of them), e.g. `ehsjax.progress_bar()`.
 
     Lock-step caveat: with an adaptive solver a vmapped chunk runs until its
     slowest member is done; a fixed-step `Solver` has no such cost.
     """
+    plan = _plan(plant, controller, params, reference, t1, options, chunk_size, devices, order, checkpoint, sampled)
+    metrics, result, steps, steps_run, perm, times = _execute(plan, plant, controller, options, checkpoint, resume,
+                                                              progress)
+    margins = _margins(plant, controller, plan.spec, plan.values) if with_margins else {}
+    meta = _sweep_meta(plan, plant, controller, options, steps, steps_run, times)
+    if times["recomputed"]:
+        meta["checkpoint_chunks_recomputed"] = list(times["recomputed"])
+    return SweepResult({k: plan.values[:, j] for j, k in enumerate(plan.names)}, metrics, result, margins, meta,
+                       steps)
+
+
+@dataclasses.dataclass(frozen=True)
+class _Plan:
+    """What a sweep runs, every input checked: configurations, loop, chunks, devices."""
+
+    reference: object
+    t1: float
+    names: list
+    spec: list
+    values: np.ndarray
+    devices: list
+    ts_metric: jax.Array
+    chunk: int
+    use_pilot: bool
+    sampled: object
+
+
+def _plan(plant, controller, params, reference, t1, options, chunk_size, devices, order, checkpoint, sampled):
+    """Every check before anything is computed (errors name the value)."""
     reference = plant_reference(plant, reference)
     t1 = check_horizon(t1)
     options.check(t1)
     names, spec, values = _columns(plant, controller, params)
-    n = len(values)
     check_loop(plant, controller, reference)
-    devices = list(jax.local_devices()) if devices is None else list(devices)
-    n_dev = len(devices)
-    ts_metric = jnp.asarray(metric_grid(t1, options.metric_dt))
-    chunk, n_chunks = _chunking(n, chunk_size, n_dev, ts_metric.shape[0])
     if order not in ("pilot", "given"):
         raise ValueError(f"order must be 'pilot' or 'given'; got {order!r}")
+    if sampled is not None:
+        if not isinstance(sampled, SampledLoop):
+            raise ValueError(f"sampled must be an ehsjax.SampledLoop or None; got sampled={sampled!r}")
+        if order == "pilot":
+            raise ValueError("order='pilot' is for the continuous loop; with sampled=SampledLoop(...) use "
+                             "order='given'")
+        sampled = sampled.checked(plant, controller, reference, t1)
+    devices = list(jax.local_devices()) if devices is None else list(devices)
+    if sampled is None:
+        ts_metric = jnp.asarray(metric_grid(t1, options.metric_dt))
+        n_metric = int(ts_metric.shape[0])
+    else:  # the sampled loop makes its own grid
+        ts_metric = jnp.zeros(1)
+        n_metric = sampled.n_metric_points(t1, options.metric_dt)
+    chunk, n_chunks = _chunking(len(values), chunk_size, len(devices), n_metric)
     use_pilot = order == "pilot" and n_chunks > 1 and options.solver.adaptive
     if checkpoint is not None:
-        check_folder(checkpoint)  # before anything is computed
+        check_folder(checkpoint)
+    return _Plan(reference, t1, names, spec, values, devices, ts_metric, chunk, use_pilot, sampled)
+
+
+def _execute(plan, plant, controller, options, checkpoint, resume, progress):
+    """The (pilot-ordered) chunked run, resumable from `checkpoint`; results in the given order."""
+    args = (plant, controller, plan.reference, plan.spec)
     t0 = time.perf_counter()
-    perm = np.arange(n)
-    if use_pilot:
-        perm, _ = _pilot_order(plant, controller, reference, spec, values, t1, ts_metric, options, chunk, devices)
+    perm = np.arange(len(plan.values))
+    if plan.use_pilot:
+        perm, _ = _pilot_order(*args, plan.values, plan.t1, plan.ts_metric, options, plan.chunk, plan.devices)
     pilot_s = time.perf_counter() - t0
     ck = None
     if checkpoint is not None:
-        ck = Checkpoint.open(checkpoint, _fingerprint(plant, controller, reference, spec, values, t1, options, chunk,
-                                                      perm), resume=resume)
+        # the sampled loop is part of what fixes the answer: it travels with the options' record
+        what = options if plan.sampled is None else (options, plan.sampled)
+        ck = Checkpoint.open(checkpoint, _fingerprint(plant, controller, plan.reference, plan.spec, plan.values,
+                                                      plan.t1, what, plan.chunk, perm), resume=resume)
     metrics, result, steps, wall, t_first = _run_chunks(
-        plant, controller, reference, spec, values[perm], t1, ts_metric, options, chunk, devices, progress, ck)
+        *args, plan.values[perm], plan.t1, plan.ts_metric, options, plan.chunk, plan.devices, progress, ck,
+        sampled=plan.sampled)
     inv = np.argsort(perm)
-    metrics = {k: v[inv] for k, v in metrics.items()}
-    result, steps_run = result[inv], steps
-    steps = steps[inv]
-    margins = _margins(plant, controller, spec, values) if with_margins else {}
+    times = {"wall": wall, "pilot": pilot_s, "first": t_first, "recomputed": ck.recomputed if ck is not None else []}
+    return {k: v[inv] for k, v in metrics.items()}, result[inv], steps[inv], steps, perm, times
+
+
+def _sweep_meta(plan, plant, controller, options, steps, steps_run, times) -> dict:
+    """How the sweep was obtained (JSON-ready)."""
+    chunk, t1 = plan.chunk, plan.t1
     meta = {
         "controller": controller.display_name(),
         "base_gains": controller.gains(),
         "plant_parameters": plant.parameters(),
         "units": plant_units(plant),
-        "swept": names,
-        "n_configs": n,
+        "swept": plan.names,
+        "n_configs": len(plan.values),
         **options.describe(t1),
         "chunk_size": chunk,
-        "devices": [str(d) for d in devices],
-        "order": "pilot" if use_pilot else "given",
-        "pilot": {"t1": min(PILOT_T1, t1), "wall_time_s": pilot_s} if use_pilot else None,
+        "devices": [str(d) for d in plan.devices],
+        "order": "pilot" if plan.use_pilot else "given",
+        "pilot": {"t1": min(PILOT_T1, t1), "wall_time_s": times["pilot"]} if plan.use_pilot else None,
         "lockstep_waste": {"given_order": lockstep_waste(steps, chunk), "run_order": lockstep_waste(steps_run, chunk),
                            "best_order": lockstep_waste(np.sort(steps)[::-1], chunk),
                            "definition": "sum over chunks of (slowest member's steps x chunk size) / sum of steps; "
                                          "best_order: members sorted by their own steps (no ordering does better)"},
-        "wall_time_s": wall + pilot_s,
-        "first_chunk_s_including_compile": t_first,
+        "wall_time_s": times["wall"] + times["pilot"],
+        "first_chunk_s_including_compile": times["first"],
         "result_codes": {str(k): v for k, v in RESULT_CODES.items()},
         "num_steps_per_config": {"min": int(steps.min()), "median": float(np.median(steps)), "max": int(steps.max())},
+        "loop": "continuous (ehsjax.simulate's rollout)",
+        "sampled_loop": None,
     }
-    if ck is not None and ck.recomputed:
-        meta["checkpoint_chunks_recomputed"] = list(ck.recomputed)
-    return SweepResult({k: values[:, j] for j, k in enumerate(names)}, metrics, result, margins, meta, steps)
+    if plan.sampled is not None:
+        s = plan.sampled
+        M = max(1, int(math.ceil(s.Ts / options.metric_dt - 1e-9)))
+        meta.update(loop="sampled (ehsjax.simulate_sampled's loop on the DigitalController step)",
+                    sampled_loop={**s.describe(t1), "interval_max_steps": interval_budget(options.solver, s.Ts)[0]},
+                    metric_grid=f"t=0 plus {M} point(s) per sampling interval")
+    return meta
 
 
 def _margins(plant, controller, spec, values) -> dict[str, np.ndarray]:

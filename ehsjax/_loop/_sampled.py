@@ -197,7 +197,7 @@ def check_sensor(plant, reference, t1, noise_model, bits, y_range):
     return int(bits), (lo, hi)
 
 
-def _interval_budget(solver: Solver, Ts: float) -> tuple[int, int]:
+def interval_budget(solver: Solver, Ts: float) -> tuple[int, int]:
     """`(max_steps, fixed_substeps)` per interval."""
     if solver.adaptive:
         if solver.max_steps is not None:
@@ -241,7 +241,7 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
     ts_min, ts_max = (Ts, Ts) if structure_Ts is None else structure_Ts
     N = n_samples(t1, ts_min)
     M = max(1, int(math.ceil(ts_max / metric_dt - 1e-9)))
-    max_steps, fixed_sub = _interval_budget(solver, ts_max)
+    max_steps, fixed_sub = interval_budget(solver, ts_max)
     dsolver, ctrl = solver.build()
     if sensor is None:
         sensor = make_sensor(noise)
@@ -499,7 +499,7 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
             "zoh": ": digital controller, exact zero-order hold of the parts linear in their own state, the rest "
                    "held over the sample (ehsjax.discretize)"}[controller_update],
         "digital_controller": None if digital is None else digital.describe(),
-        "interval_max_steps": _interval_budget(solver, Ts)[0],
+        "interval_max_steps": interval_budget(solver, Ts)[0],
         **options.describe(t1), "metric_grid": f"t=0 plus {M} point(s) per sampling interval",
         "wall_time_s_including_any_compile": wall, "controller": controller.display_name(), "gains": controller.gains(),
         "plant": type(plant).__name__, "plant_parameters": plant.parameters(), "units": plant_units(plant),

@@ -12,11 +12,20 @@ every controller step.
 from __future__ import annotations
 
 import dataclasses
+import math
 
 import jax.numpy as jnp
 
 from ._discrete import DigitalController, check_delay, check_method, check_u_limit, discretize, zoh_gamma
-from ._sampled import NOISE_MODELS, check_sampling, check_sensor, make_sensor, n_samples, sampled_rollout
+from ._sampled import (
+    NOISE_MODELS,
+    check_sampling,
+    check_sensor,
+    make_sensor,
+    n_samples,
+    sampled_metrics,
+    sampled_rollout,
+)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -85,6 +94,19 @@ class SampledLoop:
                                              options=options, save_samples=False, controller_update=self.method,
                                              sensor=sensor, digital=digital)
         return ts, em, code
+
+    def metrics(self, plant, controller, reference, t1: float, options):
+        """Traceable in the plant's and controller's numbers (vmap it over them):
+        `(metrics, code, num_steps)` of the sampled loop, exactly as `simulate_sampled`
+        with these options computes them."""
+        digital = self.digital(plant, controller, reference)
+        sensor = make_sensor(self.noise, self.noise_model, self.bits, self.y_range)
+        return sampled_metrics(plant, controller, reference, t1, self.Ts, self.noise, self.seed, options=options,
+                               controller_update=self.method, sensor=sensor, digital=digital)
+
+    def n_metric_points(self, t1: float, metric_dt: float) -> int:
+        """Points of the metric grid: `t=0` plus `ceil(Ts/metric_dt)` per sample interval."""
+        return 1 + n_samples(t1, self.Ts) * max(1, int(math.ceil(self.Ts / metric_dt - 1e-9)))
 
     def describe(self, t1: float) -> dict:
         """JSON-ready: what loop was run."""
