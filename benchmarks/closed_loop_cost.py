@@ -54,6 +54,7 @@ import jax.monitoring
 import numpy as np
 
 import ehsjax as ej
+from ehsjax.lowlevel import resolve, rollout_terms
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
@@ -541,14 +542,14 @@ def summary_table(t1, n_batch, repeat, seed, with_compiled=True, with_scipy=True
         "steps_per_config_median": float(np.median(res.num_steps))}
     # ehsjax gradient of the tuning cost (log of the steady mean e^2 on a 5e-4 s grid), 7 gains
     names = list(GRAD_NAMES)
-    spec = tuple(ej.resolve(plant, controller, names))
+    spec = tuple(resolve(plant, controller, names))
     g0 = controller.gains()
     v0 = jnp.array([g0[n] for n in names])
     tsj = jnp.asarray(ts_fd)
     opts = ej.Options(bounds=ej.Bounds(enabled=False), metric_dt=5e-4)
 
     def cost(v, adjoint=None):
-        tr, *_ = ej.rollout_terms(plant, controller, spec, v, reference, t1, tsj, opts, (t1 / 2, t1), adjoint=adjoint)
+        tr, *_ = rollout_terms(plant, controller, spec, v, reference, t1, tsj, opts, (t1 / 2, t1), adjoint=adjoint)
         return jnp.log(tr)
 
     fwd = jax.jit(cost)

@@ -18,6 +18,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import ehsjax as ej
+import ehsjax.lowlevel as lowlevel
 
 
 def main():
@@ -30,7 +31,7 @@ def main():
     plant = ej.ehs_preset("paper")
     c = ej.make_controller(a.controller, plant)
     names = list(ej.DEFAULT_TUNE_PARAMS)
-    spec = tuple(ej.resolve(plant, c, names))
+    spec = tuple(lowlevel.resolve(plant, c, names))
     ts = jnp.asarray(ej.metric_grid(a.t1, 5e-4))
     ref = ej.paper_reference()
     g = c.gains()
@@ -39,7 +40,8 @@ def main():
     vs = jnp.asarray(np.asarray(v0) * rng.uniform(0.9, 1.1, size=(a.batch, len(names))))
 
     def cost(v):
-        tr, *_ = ej.rollout_terms(plant, c, spec, v, ref, a.t1, ts, ej.Options(bounds=ej.Bounds(enabled=False)), (a.t1 / 2, a.t1))
+        opts = ej.Options(bounds=ej.Bounds(enabled=False))
+        tr, *_ = lowlevel.rollout_terms(plant, c, spec, v, ref, a.t1, ts, opts, (a.t1 / 2, a.t1))
         return jnp.log(tr)
 
     fwd = jax.jit(jax.vmap(cost))

@@ -52,6 +52,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 import ehsjax as ej
+import ehsjax.lowlevel as lowlevel
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from solver_choice import LOOPS, SWEPT, interleaved, log, machine_record, make_loop, median, sample_gains  # noqa: E402
@@ -176,14 +177,14 @@ def single_fns(plant, controller, reference, method, dt, n_steps):
 
 def batch_fns(plant, controller, reference, method, dt, n_steps, names, values):
     vs, _ = variants(method, dt, n_steps)
-    spec = ej.resolve(plant, controller, names)
+    spec = lowlevel.resolve(plant, controller, names)
     v = jnp.asarray(values)
 
     def batched(f):
         @eqx.filter_jit
         def run(p, c, r, v):
             def one(row):
-                pp, cc = ej.configure(p, c, spec, row)
+                pp, cc = lowlevel.configure(p, c, spec, row)
                 return f(pp, cc, r)
             return jax.vmap(one)(v)
         return run

@@ -2,7 +2,8 @@
 
 Importing ehsjax turns on float64 (`jax_enable_x64`): the EHS mixes pressures of
 1e7 Pa with position errors of 1e-7 m and time scales from 1e-6 s to seconds.
-Figures are in `ehsjax.plot`.
+Figures are in `ehsjax.plot`, the application helpers (tables, the Section 5 run, strict
+JSON) in `ehsjax.app`, the traceable pieces under `sweep` and `tune` in `ehsjax.lowlevel`.
 """
 
 import importlib.metadata as _metadata
@@ -28,117 +29,128 @@ import jax as _jax  # noqa: E402
 
 _jax.config.update("jax_enable_x64", True)
 
-# Public names, sorted by the module that defines them (batch work, certificate,
-# controllers, core, designs, loops, plants).
+# Public names, grouped as on the API page (docs/api.md). The application helpers
+# (tables, progress bar, the Section 5 run, strict JSON) are in `ehsjax.app`; the
+# traceable pieces under sweep and tune in `ehsjax.lowlevel`; figures in `ehsjax.plot`.
+# ruff: noqa: I001  (the groups are the API page's, not alphabetical)
 
-from ._app._certificate_table import format_certificate as format_certificate
-from ._app._progress import progress_bar as progress_bar
 from ._app import _result_plots as _result_plots  # noqa: F401  (fills `.plot()` of every result)
-from ._app._reproduce import run_reproduce as run_reproduce
-from ._app._tables import format_evaluation as format_evaluation
-from ._app._tables import format_montecarlo as format_montecarlo
-from ._app._tables import format_reproduce as format_reproduce
-from ._batch._distributed import init_distributed as init_distributed
-from ._batch._distributed import process_share as process_share
-from ._batch._distributed import sweep_distributed as sweep_distributed
-from ._batch._falsify import FalsificationResult as FalsificationResult
-from ._batch._falsify import falsify as falsify
-from ._batch._generalise import HELD_OUT_REFERENCES as HELD_OUT_REFERENCES
-from ._batch._generalise import evaluate_generalisation as evaluate_generalisation
-from ._batch._montecarlo import MC_PARAMETERS as MC_PARAMETERS
-from ._batch._montecarlo import MonteCarloResult as MonteCarloResult
-from ._batch._montecarlo import montecarlo as montecarlo
-from ._batch._params import configure as configure
-from ._batch._params import grid as grid
-from ._batch._params import random_samples as random_samples
-from ._batch._params import resolve as resolve
-from ._batch._robust_tune import RobustTuneResult as RobustTuneResult
-from ._batch._robust_tune import tune_robust as tune_robust
-from ._batch._scenario import ScenarioCertificate as ScenarioCertificate
-from ._batch._scenario import scenario_certificate as scenario_certificate
-from ._batch._scenario import scenario_sample_size as scenario_sample_size
-from ._batch._scenario import violation_bound as violation_bound
-from ._batch._spec import Spec as Spec
-from ._batch._sweep import SweepResult as SweepResult
-from ._batch._sweep import sweep as sweep
-from ._batch._tune import DEFAULT_TUNE_PARAMS as DEFAULT_TUNE_PARAMS
-from ._batch._tune import CostWeights as CostWeights
-from ._batch._tune import TuneResult as TuneResult
-from ._batch._tune import rollout_terms as rollout_terms
-from ._batch._tune import tune as tune
-from ._certificate import Certificate as Certificate
-from ._certificate import certify as certify
-from ._certificate import margins as margins
-from ._certificate import margins_of as margins_of
-from ._controller import ADRC as ADRC
-from ._controller import PID as PID
-from ._controller import AbstractController as AbstractController
-from ._controller import Backstepping as Backstepping
-from ._controller import Proposed as Proposed
-from ._controller import check_controller as check_controller
-from ._core._metrics import METRIC_NAMES as METRIC_NAMES
-from ._core._metrics import step_info as step_info
-from ._core._observer import NDSODesign as NDSODesign
-from ._core._rbf import GaussianRBF as GaussianRBF
-from ._core._reference import AbstractReference as AbstractReference
-from ._core._reference import SineSumReference as SineSumReference
-from ._core._reference import check_reference as check_reference
-from ._core._reference import paper_reference as paper_reference
-from ._core._result import load as load
-from ._core._results import RESULT_CODES as RESULT_CODES
-from ._designs import CONTROLLER_NOTES as CONTROLLER_NOTES
-from ._designs import CONTROLLERS as CONTROLLERS
-from ._designs import PAPER_REPORTED as PAPER_REPORTED
-from ._designs import DESIGN_KINDS as DESIGN_KINDS
-from ._designs import PLANT_MODELS as PLANT_MODELS
-from ._designs import PLANT_PRESETS as PLANT_PRESETS
-from ._designs import RULE_CONTROLLERS as RULE_CONTROLLERS
-from ._designs import Linearisation as Linearisation
-from ._designs import design as design
-from ._designs import force_limit as force_limit
-from ._designs import linearise as linearise
-from ._designs import make_controller as make_controller
-from ._designs import make_plant as make_plant
-from ._designs import paper_bases as paper_bases
-from ._designs import paper_proposed as paper_proposed
-from ._designs import valve_bases as valve_bases
-from ._designs import valve_proposed as valve_proposed
-from ._loop._analysis import estimation_errors as estimation_errors
-from ._loop._analysis import true_terms_along as true_terms_along
-from ._loop._continuous import Simulation as Simulation
-from ._loop._continuous import rollout as rollout
+
+# Simulating one loop: the closed loop, its solver settings and metrics
 from ._loop._continuous import simulate as simulate
+from ._loop._continuous import Simulation as Simulation
+from ._loop._sampled import simulate_sampled as simulate_sampled
+from ._loop._sampled import SampledSimulation as SampledSimulation
+from ._loop._sampled import sampled_batch as sampled_batch
+from ._loop._continuous import rollout as rollout
 from ._loop._continuous import vector_field as vector_field
-from ._loop._options import DEFAULT_OPTIONS as DEFAULT_OPTIONS
-from ._loop._options import DEFAULT_SOLVER as DEFAULT_SOLVER
-from ._loop._options import REFERENCE_SOLVER as REFERENCE_SOLVER
-from ._loop._options import Bounds as Bounds
 from ._loop._options import Options as Options
 from ._loop._options import Solver as Solver
 from ._loop._solver import StallGuard as StallGuard
+from ._loop._options import Bounds as Bounds
+from ._loop._options import DEFAULT_OPTIONS as DEFAULT_OPTIONS
+from ._loop._options import DEFAULT_SOLVER as DEFAULT_SOLVER
+from ._loop._options import REFERENCE_SOLVER as REFERENCE_SOLVER
 from ._loop._options import metric_grid as metric_grid
-from ._loop._sampled import SampledSimulation as SampledSimulation
-from ._loop._sampled import sampled_batch as sampled_batch
-from ._loop._sampled import simulate_sampled as simulate_sampled
-from ._loop._sampled import Sensor as Sensor
-from ._loop._discrete import DigitalController as DigitalController
+from ._core._results import RESULT_CODES as RESULT_CODES
+from ._core._metrics import METRIC_NAMES as METRIC_NAMES
+from ._core._metrics import step_info as step_info
+from ._loop._analysis import estimation_errors as estimation_errors
+from ._loop._analysis import true_terms_along as true_terms_along
+
+# Digital controllers: a discrete-time step at a sample period, its rate, its export
 from ._loop._discrete import discretize as discretize
+from ._loop._discrete import DigitalController as DigitalController
 from ._loop._sampled_loop import SampledLoop as SampledLoop
-from ._loop._export import LoadedController as LoadedController
-from ._loop._export import export_controller as export_controller
-from ._loop._export import load_controller as load_controller
+from ._loop._sampled import Sensor as Sensor
 from ._batch._sample_rate import sample_rate_search as sample_rate_search
 from ._batch._sample_rate import digital_batch as digital_batch
-from ._plant import EHS as EHS
-from ._plant import PRESET_NOTES as PRESET_NOTES
-from ._plant import PRESETS as PRESETS
+from ._loop._export import export_controller as export_controller
+from ._loop._export import load_controller as load_controller
+from ._loop._export import LoadedController as LoadedController
+
+# Keeping results: every result saves itself; `load` reads one back
+from ._core._result import load as load
+
+# Plants: the plant contract, the EHS and its presets, the example plants
 from ._plant import AbstractPlant as AbstractPlant
-from ._plant import ChainPlant as ChainPlant
+from ._plant import check_plant as check_plant
+from ._plant import EHS as EHS
 from ._plant import EHSValve as EHSValve
+from ._plant import ChainPlant as ChainPlant
+from ._plant import PRESETS as PRESETS
+from ._plant import PRESET_NOTES as PRESET_NOTES
+from ._designs import PLANT_PRESETS as PLANT_PRESETS
 from ._plant import ehs_preset as ehs_preset
 from ._plant import ehs_valve_preset as ehs_valve_preset
-from ._plant import check_plant as check_plant
 from ._plant import leakage_time_constant as leakage_time_constant
+from ._designs import PLANT_MODELS as PLANT_MODELS
+from ._designs import make_plant as make_plant
+from ._designs import force_limit as force_limit
+
+# Controllers: the controller contract, the laws, the paper's gains, the design rule
+from ._controller import AbstractController as AbstractController
+from ._controller import check_controller as check_controller
+from ._controller import Proposed as Proposed
+from ._controller import PID as PID
+from ._controller import Backstepping as Backstepping
+from ._controller import ADRC as ADRC
+from ._designs import CONTROLLERS as CONTROLLERS
+from ._designs import CONTROLLER_NOTES as CONTROLLER_NOTES
+from ._designs import make_controller as make_controller
+from ._designs import design as design
+from ._designs import DESIGN_KINDS as DESIGN_KINDS
+from ._designs import RULE_CONTROLLERS as RULE_CONTROLLERS
+from ._designs import linearise as linearise
+from ._designs import Linearisation as Linearisation
+from ._designs import paper_proposed as paper_proposed
+from ._designs import paper_bases as paper_bases
+from ._designs import valve_proposed as valve_proposed
+from ._designs import valve_bases as valve_bases
+from ._core._observer import NDSODesign as NDSODesign
+from ._core._rbf import GaussianRBF as GaussianRBF
+from ._designs import PAPER_REPORTED as PAPER_REPORTED
+
+# References: what the loops track
+from ._core._reference import AbstractReference as AbstractReference
+from ._core._reference import SineSumReference as SineSumReference
+from ._core._reference import paper_reference as paper_reference
+from ._core._reference import check_reference as check_reference
+from ._batch._generalise import HELD_OUT_REFERENCES as HELD_OUT_REFERENCES
+
+# Sweeps and Monte Carlo: many configurations in one compiled, batched call
+from ._batch._sweep import sweep as sweep
+from ._batch._sweep import SweepResult as SweepResult
+from ._batch._params import grid as grid
+from ._batch._params import random_samples as random_samples
+from ._batch._montecarlo import montecarlo as montecarlo
+from ._batch._montecarlo import MonteCarloResult as MonteCarloResult
+from ._batch._montecarlo import MC_PARAMETERS as MC_PARAMETERS
+from ._batch._distributed import sweep_distributed as sweep_distributed
+from ._batch._distributed import init_distributed as init_distributed
+from ._batch._distributed import process_share as process_share
+
+# Tuning: gradient-based tuning through the simulated loop
+from ._batch._tune import tune as tune
+from ._batch._tune import TuneResult as TuneResult
+from ._batch._tune import CostWeights as CostWeights
+from ._batch._tune import DEFAULT_TUNE_PARAMS as DEFAULT_TUNE_PARAMS
+from ._batch._generalise import evaluate_generalisation as evaluate_generalisation
+from ._batch._robust_tune import tune_robust as tune_robust
+from ._batch._robust_tune import RobustTuneResult as RobustTuneResult
+
+# Certificates: the conditions (72) as margins, scenario certificates, falsification
+from ._certificate import certify as certify
+from ._certificate import Certificate as Certificate
+from ._certificate import margins as margins
+from ._certificate import margins_of as margins_of
+from ._batch._spec import Spec as Spec
+from ._batch._scenario import scenario_certificate as scenario_certificate
+from ._batch._scenario import ScenarioCertificate as ScenarioCertificate
+from ._batch._scenario import scenario_sample_size as scenario_sample_size
+from ._batch._scenario import violation_bound as violation_bound
+from ._batch._falsify import falsify as falsify
+from ._batch._falsify import FalsificationResult as FalsificationResult
 
 try:
     __version__ = _metadata.version("ehsjax")

@@ -21,6 +21,7 @@ from ehsjax._app._io import atomic_write, check_output_folder, check_output_path
 from ehsjax._batch._params import grid, parse_range, random_samples
 from ehsjax._batch._tune import tune
 from ehsjax._core._reference import SineSumReference, check_reference
+from ehsjax.app import run_reproduce
 
 ROOT = os.geteuid() == 0  # root ignores file permissions: the "unwritable" cases cannot be made
 
@@ -160,11 +161,11 @@ def test_reproduce_missing_files_are_named(tmp_path, capsys):
 def test_run_reproduce_validates_before_creating_the_folder(tmp_path):
     out = tmp_path / "rep"
     with pytest.raises(ValueError, match="zzz"):
-        ej.run_reproduce(out, t1=0.1, gains={"zzz": 1.0})
+        run_reproduce(out, t1=0.1, gains={"zzz": 1.0})
     with pytest.raises(ValueError, match="range"):
-        ej.run_reproduce(out, t1=0.1, reference=SineSumReference(0.6, [0.1], [1.0]))
+        run_reproduce(out, t1=0.1, reference=SineSumReference(0.6, [0.1], [1.0]))
     with pytest.raises(ValueError, match="does not exist"):
-        ej.run_reproduce(tmp_path / "a" / "b", t1=0.1)
+        run_reproduce(tmp_path / "a" / "b", t1=0.1)
     assert _listing(tmp_path) == []
 
 

@@ -7,6 +7,7 @@ import pytest
 
 from ehsjax._app._cli import main
 from ehsjax._loop._options import DEFAULT_SOLVER
+from ehsjax.app import run_reproduce
 
 
 def test_simulate_writes_the_documented_npz(tmp_path, capsys):
@@ -110,15 +111,13 @@ def test_failed_run_writes_strict_json_with_the_umask(tmp_path, capsys):
     import os
     import stat
 
-    import ehsjax as ej
-
     p = _write(tmp_path, "p.json", '{"Fext": 2000.0}')
     out = tmp_path / "f.npz"
     old = os.umask(0o022)
     try:
         assert main(["simulate", "--controller", "pid", "--plant", p, "--t1", "0.3", "--out", str(out)]) == 0
-        metrics = ej.run_reproduce(tmp_path / "rep", t1=0.3, plant_overrides={"Fext": 2000.0}, controllers=("pid",),
-                                   figures=False, log=lambda *a: None)
+        metrics = run_reproduce(tmp_path / "rep", t1=0.3, plant_overrides={"Fext": 2000.0}, controllers=("pid",),
+                                figures=False, log=lambda *a: None)
     finally:
         os.umask(old)
     meta_text = str(np.load(out)["meta"])

@@ -23,6 +23,8 @@ FLOORS = {
     "_batch": 4,
     "_app": 5,
     "plot": 5,
+    "app": 5,
+    "lowlevel": 5,
     "__init__": 6,
     "__main__": 6,
 }

@@ -15,6 +15,7 @@ import pytest
 
 import ehsjax as ej
 from ehsjax._app._cli import main
+from ehsjax.lowlevel import resolve
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "docs" / "examples"
 
@@ -161,7 +162,7 @@ def test_a_users_controller_has_inferred_gains_and_is_checked():
 
 def test_array_parameters_and_digit_ending_gains_are_addressable():
     chain = ej.ChainPlant([1.0, 2.0, 3.0])
-    spec = ej.resolve(chain, ej.design(chain, "bsc", bandwidth=5.0), ["g1", "d3"])
+    spec = resolve(chain, ej.design(chain, "bsc", bandwidth=5.0), ["g1", "d3"])
     assert [(a.name, a.owner) for a in spec] == [("g1", "plant"), ("d3", "plant")]
     gs = jax.vmap(lambda v: chain.set_parameter("g2", v).g)(jnp.array([4.0, 5.0]))
     np.testing.assert_array_equal(np.asarray(gs), [[1.0, 4.0, 3.0], [1.0, 5.0, 3.0]])
