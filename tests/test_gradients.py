@@ -9,7 +9,8 @@ import ehsjax as ej
 from ehsjax._loop._options import metric_grid
 from ehsjax._designs import make_controller
 from ehsjax._batch._params import resolve
-from ehsjax._batch._tune import lower_bound, rollout_terms, tune
+from ehsjax._batch._tune import rollout_terms, tune
+from ehsjax._batch._tuning_setup import lower_bound
 
 
 # Finite differences of an adaptive solve are only as good as its tolerance: compare
@@ -83,10 +84,12 @@ def test_gradient_through_the_literal_transient_is_finite():
 
 
 def test_constraints_and_bad_input():
-    assert lower_bound("kappa2", 0.6)[0] == 1.0
-    assert lower_bound("omega3", 0.6)[0] == pytest.approx(3.8)
     plant = ej.ehs_preset("paper")
     c = make_controller("proposed-revised", plant)
+    assert c.iota == pytest.approx(0.6)
+    assert lower_bound("kappa2", c)[0] == 1.0
+    assert lower_bound("omega3", c)[0] == pytest.approx(3.8)
+    assert lower_bound("Kp", ej.PID()) == (0.0, "Kp > 0")
     with pytest.raises(ValueError, match="omega2"):
         tune(plant, c.with_gains({"omega2": 3.0}), ["omega2"], steps=1, t1=0.1, log=lambda *a: None)
     with pytest.raises(ValueError, match="nope1"):
@@ -169,12 +172,12 @@ def test_saturated_point_gradient_matches_fd_and_fails_without_the_cap():
 @pytest.mark.slow
 def test_random_gains_give_finite_gradients_on_finite_rollouts():
     """Gains log-uniform in x0.1..x10 around the defaults (seeded), batched as `tune` does."""
-    from ehsjax._batch._tune import DEFAULT_PARAMS, lower_bound
+    from ehsjax._batch._tune import DEFAULT_PARAMS
 
     plant = ej.ehs_preset("paper")
     c = make_controller("proposed-revised", plant)
     x0 = np.array([c.gains()[n] for n in DEFAULT_PARAMS])
-    lows = np.array([lower_bound(n, 0.6)[0] for n in DEFAULT_PARAMS])
+    lows = np.array([lower_bound(n, c)[0] for n in DEFAULT_PARAMS])
     rng = np.random.default_rng(20)
     pts = x0 * np.exp(rng.uniform(np.log(0.1), np.log(10.0), size=(8, 7)))
     pts = np.maximum(pts, lows * 1.05 + 1e-3)

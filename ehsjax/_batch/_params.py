@@ -46,9 +46,9 @@ def resolve(plant, controller, names, *, what: str = "sweep parameter") -> tuple
     return tuple(out)
 
 
-def configure(plant, controller, spec, values):
-    """Set the values at the addresses `spec` (traceable: works on tracers under vmap)."""
-    for (name, owner, field, idx), v in zip(spec, values, strict=True):
+def configure(plant, controller, addresses, values):
+    """Set `values` at `addresses` (from `resolve`; traceable: works on tracers under vmap)."""
+    for (name, owner, field, idx), v in zip(addresses, values, strict=True):
         if owner == "plant":
             plant = plant.set_parameter(name, v)
         elif idx is None:
@@ -59,10 +59,10 @@ def configure(plant, controller, spec, values):
     return plant, controller
 
 
-def validate_values(plant, controller, spec, columns):
+def validate_values(plant, controller, addresses, columns):
     """Static checks of every swept value before compiling (by re-running the
     constructors' checks at each parameter's extremes; non-finite values anywhere)."""
-    for (name, owner, field, idx), col in zip(spec, columns, strict=True):
+    for (name, owner, field, idx), col in zip(addresses, columns, strict=True):
         col = np.asarray(col, dtype=np.float64)
         if col.ndim != 1 or col.size == 0:
             raise ValueError(f"sweep parameter {name!r} needs a non-empty 1-D array of values")

@@ -8,7 +8,7 @@ aggregates: the mean, or a soft maximum (`worst`) that concentrates on the worst
 plants. A [`Spec`][ehsjax.Spec] enters as a squared hinge on its smooth margins
 (the surrogates of `falsify`): `spec_weight * sum_c max(0, target - m_c)^2` per
 plant. Gains stay inside the box conditions of (72) by the same reparametrisation
-as `tune` (`lower_bound`, `to_constrained`).
+as `tune` (`ehsjax._batch._tuning_setup`).
 
 A design tuned on samples cannot be certified on those samples with the fixed-design
 bound; the certificate is therefore computed on **fresh** plants (a different
@@ -21,32 +21,34 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import NamedTuple
 
-import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from .._certificate import margins_of
 from .._core._result import Result
+from .._core._validate import check_integer, check_real
 from .._loop._continuous import rollout
-from .._loop._options import DEFAULT_OPTIONS, Bounds, Options, check_horizon, metric_grid
+from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
 from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
 from ._falsify import surrogate_margins
-from ._params import configure, random_samples, resolve
-from ._scenario import (
-    SCENARIO_PARAMETERS,
-    _check_count,
-    _check_prob,
-    box_addresses,
-    scenario_box,
-    scenario_certificate,
-    strict_json,
-)
+from ._params import configure, random_samples
+from ._scenario import SCENARIO_PARAMETERS, box_addresses, scenario_box, scenario_certificate, strict_json
 from ._spec import Spec
-from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, lower_bound, to_constrained, to_unconstrained
+from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, check_weights
+from ._tuning_setup import (
+    TunedGains,
+    guarded_step,
+    iterate,
+    optimiser,
+    to_constrained,
+    to_unconstrained,
+    tuned_gains,
+    without_bounds,
+)
 
 AGGREGATES = ("mean", "worst")
 
@@ -138,35 +140,13 @@ def _margins72(controller, plant):
     return {k: np.asarray(v) for k, v in jax.jit(margins_of)(controller, plant).items()}
 
 
-def tune_robust(
-    plant,
-    controller,
-    spec: Spec,
-    params=DEFAULT_PARAMS,
-    *,
-    train_samples: int = 8,
-    plant_params=SCENARIO_PARAMETERS,
-    spread: float = 0.2,
-    box: dict | None = None,
-    seed: int = 0,
-    aggregate: str = "mean",
-    temperature: float = 0.1,
-    steps: int = 10,
-    learning_rate: float = 0.05,
-    weights: CostWeights = CostWeights(),
-    spec_weight: float = 10.0,
-    spec_target: float = 0.1,
-    reference=None,
-    t1: float = 2.0,
-    options: Options = TUNE_OPTIONS,
-    certify_samples: int | None = 32,
-    certify_seed: int | None = None,
-    epsilon: float = 0.01,
-    beta: float = 1e-3,
-    certify_options: Options = DEFAULT_OPTIONS,
-    chunk_size: int = 64,
-    log=None,
-) -> RobustTuneResult:
+def tune_robust(plant, controller, spec: Spec, params=DEFAULT_PARAMS, *, train_samples: int = 8,
+                plant_params=SCENARIO_PARAMETERS, spread: float = 0.2, box: dict | None = None, seed: int = 0,
+                aggregate: str = "mean", temperature: float = 0.1, steps: int = 10, learning_rate: float = 0.05,
+                weights: CostWeights = CostWeights(), spec_weight: float = 10.0, spec_target: float = 0.1,
+                reference=None, t1: float = 2.0, options: Options = TUNE_OPTIONS, certify_samples: int | None = 32,
+                certify_seed: int | None = None, epsilon: float = 0.01, beta: float = 1e-3,
+                certify_options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, log=None) -> RobustTuneResult:
     """Tune `params` of `controller` against a training set of plants and `spec`.
 
     **Arguments:**
@@ -179,8 +159,9 @@ def tune_robust(
       `temperature * log(mean exp(J_i / temperature))` (`-> max J_i` as the
       temperature falls).
     - `steps`, `learning_rate`, `weights`: as in `ehsjax.tune` (Adam on the
-      unconstrained gains, clipping, non-finite steps rejected); each term is
-      normalised by its mean over the training plants at the initial gains.
+      unconstrained gains, clipping, non-finite steps rejected and backed off from, a
+      stop on non-finite gains in `meta["stopped"]`); each term is normalised by its
+      mean over the training plants at the initial gains.
     - `spec_weight`, `spec_target`: hinge `spec_weight * sum_c max(0, spec_target - m_c)^2`
       on the smooth margins of each plant (`ehsjax.falsify`'s surrogates).
     - `certify_samples`, `certify_seed` (default `seed + 1000`, must differ from
@@ -189,73 +170,95 @@ def tune_robust(
 
     **Returns:** a [`RobustTuneResult`][ehsjax.RobustTuneResult].
     """
+    pb = _checked_problem(plant, controller, spec, params, reference, t1, options, certify_options, dict(
+        train_samples=train_samples, plant_params=plant_params, spread=spread, box=box, seed=seed,
+        aggregate=aggregate, temperature=temperature, steps=steps, learning_rate=learning_rate, weights=weights,
+        spec_weight=spec_weight, spec_target=spec_target, certify_samples=certify_samples,
+        certify_seed=certify_seed, epsilon=epsilon, beta=beta, chunk_size=chunk_size))
+    cost_fn, norms = _training_cost(pb)
+    return _certified(pb, norms, *_descend(pb, cost_fn, log))
+
+
+class _Problem(NamedTuple):
+    """A checked robust-tuning problem: what every step of `tune_robust` reads."""
+
+    plant: object
+    controller: object
+    spec: Spec
+    reference: object
+    t1: float
+    gains: TunedGains
+    train_box: dict
+    addresses: tuple  # the tuned gains', then the training plant parameters'
+    draws: dict  # the training plants' parameters by name
+    options: Options  # without divergence bounds
+    certify_options: Options
+    s: dict  # the checked settings, by argument name
+
+
+def _checked_problem(plant, controller, spec, params, reference, t1, options, certify_options, s) -> _Problem:
+    """Every input of `tune_robust` checked (before anything is compiled), and the
+    training plants drawn."""
     if not isinstance(spec, Spec):
         raise ValueError(f"spec must be an ehsjax.Spec; got {spec!r}")
     reference = plant_reference(plant, reference)
     t1 = check_horizon(t1)
-    train_samples = _check_count("train_samples", train_samples, low=1)
-    steps = _check_count("steps", steps, low=1)
-    seed = _check_count("seed", seed)
-    certify_seed = seed + 1000 if certify_seed is None else _check_count("certify_seed", certify_seed)
-    if certify_seed == seed:
+    for name, low in (("train_samples", 1), ("steps", 1), ("seed", 0)):
+        s[name] = check_integer(name, s[name], minimum=low)
+    seed = s["seed"]
+    s["certify_seed"] = seed + 1000 if s["certify_seed"] is None else check_integer("certify_seed", s["certify_seed"])
+    if s["certify_seed"] == seed:
         raise ValueError(f"certify_seed must differ from the training seed {seed}: the certificate needs fresh plants")
-    certify_samples = None if certify_samples is None else _check_count("certify_samples", certify_samples)
-    epsilon, beta = _check_prob("epsilon", epsilon), _check_prob("beta", beta)
-    if aggregate not in AGGREGATES:
-        raise ValueError(f"aggregate must be one of {AGGREGATES}; got {aggregate!r}")
-    for name, v in (("temperature", temperature), ("spec_weight", spec_weight), ("learning_rate", learning_rate)):
-        if isinstance(v, bool) or not isinstance(v, int | float) or not (np.isfinite(v) and v > 0):
-            raise ValueError(f"{name} must be a finite number > 0; got {name}={v!r}")
-    if isinstance(spec_target, bool) or not isinstance(spec_target, int | float) or not (0 <= spec_target < 1):
-        raise ValueError(f"spec_target must be in [0, 1); got spec_target={spec_target!r}")
-    names = list(params)
-    if not names:
-        raise ValueError("give at least one gain to tune")
-    g_addr = resolve(plant, controller, names, what="gain to tune")
-    if any(a.owner != "controller" for a in g_addr):
-        raise ValueError(f"only controller gains can be tuned; got plant parameter(s) in {names}")
-    train_box = scenario_box(plant, plant_params, spread, box)
+    if s["certify_samples"] is not None:
+        s["certify_samples"] = check_integer("certify_samples", s["certify_samples"])
+    for name in ("epsilon", "beta"):
+        s[name] = check_real(name, s[name], lo=0.0, hi=1.0, lo_open=True, hi_open=True)
+    if s["aggregate"] not in AGGREGATES:
+        raise ValueError(f"aggregate must be one of {AGGREGATES}; got {s['aggregate']!r}")
+    for name in ("temperature", "spec_weight", "learning_rate"):
+        s[name] = check_real(name, s[name], lo=0.0, lo_open=True)
+    s["spec_target"] = check_real("spec_target", s["spec_target"], lo=0.0, hi=1.0, hi_open=True)
+    check_weights(s["weights"])
+    gains = tuned_gains(plant, controller, params)
+    train_box = scenario_box(plant, s["plant_params"], s["spread"], s["box"])
     p_addr = box_addresses(plant, controller, train_box)
-    iota = controller.iota
-    gains = controller.gains()
-    lows = np.array([lower_bound(n, iota, controller)[0] for n in names])
-    x0 = np.array([float(gains[n]) for n in names])
-    for n, v, lo in zip(names, x0, lows, strict=True):
-        if not v > lo:
-            raise ValueError(f"initial {n} = {v:g} violates its constraint {lower_bound(n, iota, controller)[1]} (needs > {lo:g})")
     options.check(t1)
     certify_options.check(t1)
     check_loop(plant, controller, reference)
-    options = Options(options.solver, Bounds(enabled=False), options.metric_dt, options.steady_start,
-                      options.transient_end)
-    draws = random_samples(train_box, train_samples, seed)
-    thetas = jnp.asarray(np.stack([draws[n] for n in train_box], axis=1))
-    ts = jnp.asarray(metric_grid(t1, options.metric_dt))
-    steady, _ = options.windows(t1)
-    addrs = tuple(g_addr) + tuple(p_addr)
-    has_design = controller.observer_design() is not None
+    draws = random_samples(train_box, s["train_samples"], seed)
+    return _Problem(plant, controller, spec, reference, t1, gains, train_box, gains.addresses + tuple(p_addr), draws,
+                    without_bounds(options), certify_options, s)
+
+
+def _training_cost(pb: _Problem):
+    """The aggregated training cost `w -> (J, (mean rms, smallest smooth margin))`, each
+    term normalised by its mean over the training plants at the initial gains (which must
+    give a finished rollout on every one), and those normalisations."""
+    s, lows, spec, wt = pb.s, pb.gains.lows, pb.spec, pb.s["weights"]
+    thetas = jnp.asarray(np.stack([pb.draws[n] for n in pb.train_box], axis=1))
+    ts = jnp.asarray(metric_grid(pb.t1, pb.options.metric_dt))
+    steady, _ = pb.options.windows(pb.t1)
+    has_design = pb.controller.observer_design() is not None
 
     def per_plant(v, theta):
-        p, c = configure(plant, controller, addrs, jnp.concatenate([v, theta]))
-        _, em, code, _ = rollout(p, c, reference, t1, None, ts, options)
-        tr, ef, ch, rms, fin = _raw_terms(ts, em, steady, weights.term())
+        p, c = configure(pb.plant, pb.controller, pb.addresses, jnp.concatenate([v, theta]))
+        _, em, code, _ = rollout(p, c, pb.reference, pb.t1, None, ts, pb.options)
+        tr, ef, ch, rms, fin = _raw_terms(ts, em, steady, wt.term())
         sm = surrogate_margins(spec, ts, em, code, steady)
-        hinge = sum(jnp.maximum(spec_target - sm[k], 0.0) ** 2 for k in spec.names)
+        hinge = sum(jnp.maximum(s["spec_target"] - sm[k], 0.0) ** 2 for k in spec.names)
         smallest = jnp.min(jnp.stack([sm[k] for k in spec.names]))
         return tr, ef, ch, rms, hinge, smallest, fin & (code == 0)
 
-    def ceiling_of(v):
-        if not has_design:
-            return jnp.zeros(())
-        _, c = configure(plant, controller, tuple(g_addr), v)
-        return margins_of(c, plant)["observer_upper_bound"]
-
     def terms(w):
         v = to_constrained(w, lows)
-        return jax.vmap(per_plant, in_axes=(None, 0))(v, thetas), ceiling_of(v)
+        if not has_design:
+            ceiling = jnp.zeros(())
+        else:
+            ceiling = margins_of(configure(pb.plant, pb.controller, pb.gains.addresses, v)[1],
+                                 pb.plant)["observer_upper_bound"]
+        return jax.vmap(per_plant, in_axes=(None, 0))(v, thetas), ceiling
 
-    w0 = to_unconstrained(x0, lows)
-    (tr0, ef0, ch0, _, _, _, ok0), ceil0 = jax.jit(terms)(w0)
+    (tr0, ef0, ch0, _, _, _, ok0), ceil0 = jax.jit(terms)(to_unconstrained(pb.gains.initial, lows))
     if not bool(np.all(np.asarray(ok0))):
         bad = np.nonzero(~np.asarray(ok0))[0].tolist()
         raise ValueError(f"at the initial gains the training plant(s) {bad} give a rollout that does not finish; "
@@ -265,82 +268,90 @@ def tune_robust(
 
     def cost_fn(w):
         (tr, ef, ch, rms, hinge, smallest, ok), ceiling = terms(w)
-        j_i = (weights.tracking * tr / norms[0] + weights.effort * ef / norms[1]
-               + weights.chattering * ch / norms[2] + spec_weight * hinge)
-        if aggregate == "mean":
+        j_i = (wt.tracking * tr / norms[0] + wt.effort * ef / norms[1]
+               + wt.chattering * ch / norms[2] + s["spec_weight"] * hinge)
+        if s["aggregate"] == "mean":
             j = jnp.mean(j_i)
         else:
             top = jax.lax.stop_gradient(jnp.max(j_i))
-            j = top + temperature * jnp.log(jnp.mean(jnp.exp((j_i - top) / temperature)))
+            j = top + s["temperature"] * jnp.log(jnp.mean(jnp.exp((j_i - top) / s["temperature"])))
         loss = (ceil0 - ceiling) / norms[3]
-        j = j + weights.margin * jnp.maximum(loss, 0.0) ** 2
+        j = j + wt.margin * jnp.maximum(loss, 0.0) ** 2
         j = jnp.where(jnp.all(ok), j, jnp.inf)
         return j, (jnp.mean(rms), jnp.min(smallest))
 
-    opt = optax.apply_if_finite(
-        optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate)), max_consecutive_errors=10**6)
+    return cost_fn, norms
 
-    @eqx.filter_jit
-    def step(w, state):
-        (j, aux), g = jax.value_and_grad(cost_fn, has_aux=True)(w)
-        good = jnp.isfinite(j) & jnp.all(jnp.isfinite(g))
-        g = jnp.where(good, g, 0.0)
-        updates, state = opt.update(g, state, w)
-        updates = jnp.where(good, updates, 0.0)
-        return optax.apply_updates(w, updates), state, j, aux, good
 
-    w = w0
-    state = opt.init(w)
+def _descend(pb: _Problem, cost_fn, log):
+    """Adam on the training cost (see `iterate`): `(best_w, best_cost, stopped, history,
+    wall time)`, one log line per iteration."""
+    lows = pb.gains.lows
     hist = {"cost": [], "mean_rms": [], "worst_margin": [], "rejected": [], "params": []}
-    best_j, best_w = np.inf, np.asarray(w0).copy()
     t_start = time.perf_counter()
-    for it in range(steps + 1):
-        w_prev = np.asarray(w)
-        w, state, j, (rms, smallest), good = step(w, state)
-        j, rms, smallest, good = float(j), float(rms), float(smallest), bool(good)
-        if np.isfinite(j) and j < best_j:
-            best_j, best_w = j, w_prev
-        hist["cost"].append(j)
-        hist["mean_rms"].append(rms)
-        hist["worst_margin"].append(smallest)
-        hist["rejected"].append(not good)
-        hist["params"].append(np.asarray(to_constrained(jnp.asarray(w_prev), lows)))
+
+    def record(it, w_prev, j, aux, good, grad_finite):
+        j, rms, smallest, good = float(j), float(aux[0]), float(aux[1]), bool(good)
+        x = np.asarray(to_constrained(jnp.asarray(w_prev), lows))
+        for key, v in zip(hist, (j, rms, smallest, not good, x), strict=True):
+            hist[key].append(v)
         if log is not None:
             log(f"robust iter {it:3d}  cost {j:.4g}  mean rms e {rms:.3e}  worst smooth margin {smallest:.4g}  "
                 f"{'rejected' if not good else ''} ({time.perf_counter() - t_start:.0f} s)")
-    tune_wall = time.perf_counter() - t_start
-    final = {n: float(v) for n, v in zip(names, np.asarray(to_constrained(jnp.asarray(best_w), lows)), strict=True)}
-    initial = {n: float(v) for n, v in zip(names, x0, strict=True)}
+
+    opt, _ = optimiser(pb.s["learning_rate"])
+    best_w, best_j, stopped = iterate(guarded_step(cost_fn, opt, batched=False),
+                                      to_unconstrained(pb.gains.initial, lows), opt, lows=lows, names=pb.gains.names,
+                                      steps=pb.s["steps"], learning_rate=pb.s["learning_rate"], record=record,
+                                      log=log)
+    return best_w, float(best_j[0]), stopped, hist, time.perf_counter() - t_start
+
+
+def _certified(pb: _Problem, norms, best_w, best_j, stopped, hist, tune_wall) -> RobustTuneResult:
+    """The tuned gains certified on fresh plants beside the initial ones (scenario
+    certificates, none with `certify_samples=0`), with the (72) margins and the record."""
+    s, names, controller = pb.s, pb.gains.names, pb.controller
+    final = {n: float(v) for n, v in zip(names, np.asarray(to_constrained(jnp.asarray(best_w), pb.gains.lows)),
+                                         strict=True)}
+    initial = {n: float(v) for n, v in zip(names, pb.gains.initial, strict=True)}
     tuned = controller.with_gains(final)
     cert_a = cert_b = None
-    if certify_samples != 0:
-        kw = dict(n_samples=certify_samples, epsilon=epsilon, beta=beta, params=tuple(train_box), box=train_box,
-                  seed=certify_seed, reference=reference, t1=t1, options=certify_options, chunk_size=chunk_size)
-        cert_a = scenario_certificate(plant, controller, spec, **kw)
-        cert_b = scenario_certificate(plant, tuned, spec, **kw)
-    meta = {
-        "units": plant_units(plant),
-        "controller": controller.display_name(),
-        "tuned": names,
-        "constraints": {n: lower_bound(n, iota, controller)[1] for n in names},
-        "tuning": options.describe(t1),
-        "certificate": certify_options.describe(t1),
-        "train_samples": train_samples,
-        "seed": seed,
-        "certify_seed": certify_seed,
-        "aggregate": aggregate if aggregate == "mean" else f"worst (soft max, temperature {temperature:g})",
-        "weights": {f: getattr(weights, f)
-                    for f in ("tracking", "effort", "chattering", "margin", "itae", "tracking_term")},
-        "spec": spec.describe(),
-        "spec_hinge": f"{spec_weight:g} * sum_c max(0, {spec_target:g} - smooth margin_c)^2 per plant",
+    if s["certify_samples"] != 0:
+        kw = dict(n_samples=s["certify_samples"], epsilon=s["epsilon"], beta=s["beta"], params=tuple(pb.train_box),
+                  box=pb.train_box, seed=s["certify_seed"], reference=pb.reference, t1=pb.t1,
+                  options=pb.certify_options, chunk_size=s["chunk_size"])
+        cert_a = scenario_certificate(pb.plant, controller, pb.spec, **kw)
+        cert_b = scenario_certificate(pb.plant, tuned, pb.spec, **kw)
+    history = {k: np.asarray(v) for k, v in hist.items()}
+    meta = _robust_meta(pb, norms, tune_wall, best_j, stopped, hist["cost"][0])
+    return RobustTuneResult(names, initial, final, history, pb.train_box, pb.draws, cert_a, cert_b,
+                            _margins72(controller, pb.plant), _margins72(tuned, pb.plant), meta)
+
+
+def _robust_meta(pb: _Problem, norms, tune_wall, best_cost, stopped, initial_cost) -> dict:
+    """How a [`RobustTuneResult`][ehsjax.RobustTuneResult] was obtained (its `meta`)."""
+    s, t1 = pb.s, pb.t1
+    return {
+        "units": plant_units(pb.plant),
+        "controller": pb.controller.display_name(),
+        "tuned": pb.gains.names,
+        "constraints": pb.gains.constraints,
+        "tuning": pb.options.describe(t1),
+        "certificate": pb.certify_options.describe(t1),
+        "train_samples": s["train_samples"],
+        "seed": s["seed"],
+        "certify_seed": s["certify_seed"],
+        "aggregate": s["aggregate"] if s["aggregate"] == "mean" else
+        f"worst (soft max, temperature {s['temperature']:g})",
+        "weights": dataclasses.asdict(s["weights"]),
+        "spec": pb.spec.describe(),
+        "spec_hinge": f"{s['spec_weight']:g} * sum_c max(0, {s['spec_target']:g} - smooth margin_c)^2 per plant",
         "normalisation_mean_over_training_plants": dict(
             zip(("tracking", "effort", "chattering", "margin"), norms, strict=True)),
-        "optimiser": f"adam(lr={learning_rate}) + clip_by_global_norm(1) + skip non-finite",
-        "steps": steps,
+        "optimiser": optimiser(s["learning_rate"])[1],
+        "steps": s["steps"],
         "wall_time_s_tuning": tune_wall,
-        "best_cost": best_j,
-        "initial_cost": hist["cost"][0],
+        "best_cost": best_cost,
+        "stopped": stopped,
+        "initial_cost": initial_cost,
     }
-    history = {k: np.asarray(v) for k, v in hist.items()}
-    return RobustTuneResult(names, initial, final, history, train_box, draws, cert_a, cert_b,
-                            _margins72(controller, plant), _margins72(tuned, plant), meta)

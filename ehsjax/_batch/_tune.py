@@ -10,12 +10,12 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
-import optax
 
 from .._certificate import margins_of
 from .._core._result import Result
@@ -25,7 +25,17 @@ from .._loop._options import Bounds, Options, check_horizon, metric_grid
 from .._loop._sampled_loop import SampledLoop
 from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
-from ._params import configure, resolve
+from ._params import configure
+from ._tuning_setup import (
+    TunedGains,
+    guarded_step,
+    iterate,
+    optimiser,
+    to_constrained,
+    to_unconstrained,
+    tuned_gains,
+    without_bounds,
+)
 
 # Tuning evaluates the cost on a 5e-4 s grid (the steady-window mean of e^2 and the
 # total variation of u change by < 1% against 1e-4 s) and without divergence bounds
@@ -33,38 +43,6 @@ from ._params import configure, resolve
 TUNE_OPTIONS = Options(metric_dt=5e-4, bounds=Bounds(enabled=False))
 
 DEFAULT_PARAMS = ("kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3")
-
-
-# ---- constraints by reparametrisation --------------------------------------------------
-def lower_bound(name: str, iota: float, controller=None) -> tuple[float, str]:
-    """The open lower bound a tuned gain must keep, and why.
-
-    `kappa_k > 1` and `2 omega_k - 7 - iota > 0` are conditions of (72) (the
-    second only at steps with an unknown part), `lambda_k > 0` too; every other
-    gain (a user's controller's included) is kept positive. Returned as
-    `(bound, reason)`; every iterate is `bound + exp(w)`. With `controller`, the
-    name is read by its own gain addressing (`theta02` is `theta0` at step 2).
-    """
-    if controller is not None:
-        field, _ = controller.gain_address(name)
-        pub = controller.gain_alias.get(field, field)
-    else:
-        pub = name.rstrip("0123456789")
-    if pub == "kappa":
-        return 1.0, "kappa_k > 1 (72)"
-    if pub == "omega":
-        return (7.0 + iota) / 2.0, "2 omega_k - 7 - iota > 0 (72)"
-    if pub == "lambda":
-        return 0.0, "lambda_k > 0 (72)"
-    return 0.0, f"{pub} > 0"
-
-
-def to_unconstrained(values, lows):
-    return jnp.log(jnp.asarray(values) - jnp.asarray(lows))
-
-
-def to_constrained(w, lows):
-    return jnp.asarray(lows) + jnp.exp(w)
 
 
 # ---- the cost ----------------------------------------------------------------------------
@@ -117,15 +95,15 @@ def _raw_terms(ts, em, steady, itae):
     return tracking, effort, chattering, rms, fin
 
 
-def rollout_terms(plant, controller, spec, values, reference, t1, ts, options, steady, itae=False, adjoint=None,
+def rollout_terms(plant, controller, addresses, values, reference, t1, ts, options, steady, itae=False, adjoint=None,
                   sampled=None):
-    """`(tracking, effort, chattering, rms, ceiling, ok)` of one rollout at gain `values`
-    (traceable, differentiable; `ceiling` is the best-Q observer-margin ceiling of (72),
+    """`(tracking, effort, chattering, rms, ceiling, ok)` of one rollout with `values` set
+    at `addresses` (from `resolve`; traceable, differentiable; `ceiling` is the best-Q observer-margin ceiling of (72),
     0 for controllers without an NDSO design). `adjoint`: diffrax's (default recursive
     checkpointing; `diffrax.ForwardMode()` for `jax.jacfwd`). `sampled`: a checked
     [`SampledLoop`][ehsjax.SampledLoop] to run the digital sampled loop instead (its own
     grid replaces `ts`; `adjoint` does not apply)."""
-    p, c = configure(plant, controller, spec, values)
+    p, c = configure(plant, controller, addresses, values)
     if sampled is None:
         _, em, code, _ = rollout(p, c, reference, t1, None, ts, options, adjoint=adjoint)
     else:
@@ -187,9 +165,10 @@ def tune(
     global-norm gradient clipping at 1 and skipping of non-finite updates
     (`optax.apply_if_finite`): a rollout that diverges gives a non-finite cost and
     its step is rejected (and counted), and that start backs off halfway towards its
-    best point so far. `starts` initial guesses (the controller's
-    gains, then seeded perturbations within `+-spread`) are tuned at once by
-    `vmap`. The best iterate (lowest cost, finite) of each start is kept.
+    best point so far; an update that gives non-finite gains stops the run
+    (`meta["stopped"]`). `starts` initial guesses (the controller's gains, then seeded
+    perturbations within `+-spread`) are tuned at once by `vmap`. The best iterate
+    (lowest cost, finite) of each start is kept.
 
     `sampled`: a [`SampledLoop`][ehsjax.SampledLoop] (sample period, discretisation,
     delay, quantisation) to tune for a digital controller: the cost is then computed
@@ -203,6 +182,46 @@ def tune(
     and `events`: one entry per non-finite gradient of a finite rollout, with its
     iteration, start and gains, also passed to `log`).
     """
+    problem = _checked_problem(plant, controller, params, reference, t1, steps=steps, starts=starts, spread=spread,
+                               seed=seed, learning_rate=learning_rate, weights=weights, options=options,
+                               sampled=sampled)
+    cost_fn, norms = _normalised_cost(problem)
+    return _descend(problem, cost_fn, norms, log)
+
+
+class _Problem(NamedTuple):
+    """A checked tuning problem: what every step of `tune` reads."""
+
+    plant: object
+    controller: object
+    reference: object
+    t1: float
+    gains: TunedGains
+    inits: np.ndarray  # (starts, P)
+    options: Options  # without divergence bounds
+    sampled: SampledLoop | None
+    weights: CostWeights
+    steps: int
+    spread: float
+    seed: int
+    learning_rate: float
+
+
+def check_weights(weights) -> CostWeights:
+    """`weights` as checked [`CostWeights`][ehsjax.CostWeights]: finite weights >= 0, a
+    known tracking term."""
+    if not isinstance(weights, CostWeights):
+        raise ValueError(f"weights must be an ehsjax.CostWeights; got {weights!r}")
+    for f in ("tracking", "effort", "chattering", "margin"):
+        check_real(f"weights.{f}", getattr(weights, f), lo=0.0)
+    if weights.tracking_term not in TRACKING_TERMS:
+        raise ValueError(f"weights.tracking_term must be one of {TRACKING_TERMS}; got {weights.tracking_term!r}")
+    return weights
+
+
+def _checked_problem(plant, controller, params, reference, t1, *, steps, starts, spread, seed, learning_rate,
+                     weights, options, sampled) -> _Problem:
+    """Every input of `tune` checked (before anything is compiled), and the starts drawn."""
     reference = plant_reference(plant, reference)
     t1 = check_horizon(t1)
     steps = check_integer("steps", steps, minimum=1)
@@ -210,53 +229,37 @@ def tune(
     seed = check_integer("seed", seed, minimum=0)
     spread = check_real("spread", spread, lo=0.0, hi=1.0, hi_open=True)
     learning_rate = check_real("learning_rate", learning_rate, lo=0.0, lo_open=True)
-    if not isinstance(weights, CostWeights):
-        raise ValueError(f"weights must be an ehsjax.CostWeights; got {weights!r}")
-    for f in ("tracking", "effort", "chattering", "margin"):
-        check_real(f"weights.{f}", getattr(weights, f), lo=0.0)
-    if weights.tracking_term not in TRACKING_TERMS:
-        raise ValueError(f"weights.tracking_term must be one of {TRACKING_TERMS}; got {weights.tracking_term!r}")
-    names = list(default_tune_params(controller) if params is None else params)
-    if not names:
-        raise ValueError("give at least one gain to tune")
-    spec = resolve(plant, controller, names, what="gain to tune")
-    if any(owner != "controller" for _, owner, _, _ in spec):
-        raise ValueError(f"only controller gains can be tuned; got plant parameter(s) in {names}")
-    iota = controller.iota
-    gains = controller.gains()
-    lows = np.array([lower_bound(n, iota, controller)[0] for n in names])
-    x0 = np.array([float(gains[n]) for n in names])
-    for n, v, lo in zip(names, x0, lows, strict=True):
-        if not v > lo:
-            raise ValueError(
-                f"initial {n} = {v:g} violates its constraint {lower_bound(n, iota, controller)[1]} (needs > {lo:g}); "
-                "the reparametrisation cannot represent it"
-            )
+    weights = check_weights(weights)
+    names = default_tune_params(controller) if params is None else params
+    gains = tuned_gains(plant, controller, names)
     check_loop(plant, controller, reference)
     rng = np.random.default_rng(seed)
-    inits = [x0]
-    for _ in range(starts - 1):
-        inits.append(lows + (x0 - lows) * rng.uniform(1 - spread, 1 + spread, size=x0.shape))
-    inits = np.stack(inits)
+    x0, lows = gains.initial, gains.lows
+    inits = [x0] + [lows + (x0 - lows) * rng.uniform(1 - spread, 1 + spread, size=x0.shape)
+                    for _ in range(starts - 1)]
     options.check(t1)
     if sampled is not None:
         if not isinstance(sampled, SampledLoop):
             raise ValueError(f"sampled must be an ehsjax.SampledLoop or None; got sampled={sampled!r}")
         sampled = sampled.checked(plant, controller, reference, t1)
-    # No divergence event inside the differentiated rollout: a diverging start shows
-    # as a non-finite cost and its step is rejected.
-    options = Options(options.solver, Bounds(enabled=False), options.metric_dt, options.steady_start,
-                      options.transient_end)
-    ts = jnp.asarray(metric_grid(t1, options.metric_dt))
-    steady, _ = options.windows(t1)
+    return _Problem(plant, controller, reference, t1, gains, np.stack(inits), without_bounds(options), sampled,
+                    weights, steps, spread, seed, learning_rate)
+
+
+def _normalised_cost(pb: _Problem):
+    """The cost `w -> (J, (rms, ceiling, ok))` of one start, each term normalised by its
+    value at the first initial guess (which must give a finished rollout), and those
+    normalisations `(tracking, effort, chattering, margin)`."""
+    ts = jnp.asarray(metric_grid(pb.t1, pb.options.metric_dt))
+    steady, _ = pb.options.windows(pb.t1)
+    lows, wt = pb.gains.lows, pb.weights
 
     def evaluate(w):
         v = to_constrained(w, lows)
-        return rollout_terms(plant, controller, spec, v, reference, t1, ts, options, steady, weights.term(),
-                             sampled=sampled)
+        return rollout_terms(pb.plant, pb.controller, pb.gains.addresses, v, pb.reference, pb.t1, ts, pb.options,
+                             steady, wt.term(), sampled=pb.sampled)
 
-    w0 = to_unconstrained(inits, lows)
-    tr0, ef0, ch0, _, ceil0, ok0 = jax.jit(jax.vmap(evaluate))(w0)
+    tr0, ef0, ch0, _, ceil0, ok0 = jax.jit(jax.vmap(evaluate))(to_unconstrained(pb.inits, lows))
     if not bool(ok0[0]):
         raise ValueError("the initial gains give a rollout that does not finish (diverges or exhausts the step "
                          "budget); tuning needs a working starting point")
@@ -266,115 +269,82 @@ def tune(
     def cost_fn(w):
         tr, ef, ch, rms, ceiling, ok = evaluate(w)
         loss = (ceil0[0] - ceiling) / norms[3]
-        j = (weights.tracking * tr / norms[0] + weights.effort * ef / norms[1]
-             + weights.chattering * ch / norms[2] + weights.margin * jnp.maximum(loss, 0.0) ** 2)
+        j = (wt.tracking * tr / norms[0] + wt.effort * ef / norms[1]
+             + wt.chattering * ch / norms[2] + wt.margin * jnp.maximum(loss, 0.0) ** 2)
         j = jnp.where(ok, j, jnp.inf)
         return j, (rms, ceiling, ok)
 
-    opt = optax.apply_if_finite(
-        optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate)), max_consecutive_errors=10**6
-    )
+    return cost_fn, norms
 
-    @eqx.filter_jit
-    def step(w, state):
-        (j, aux), g = jax.vmap(jax.value_and_grad(cost_fn, has_aux=True))(w)
-        # Non-finite cost or gradient: zero the update for that start (rejected step).
-        grad_finite = jnp.all(jnp.isfinite(g), axis=1)
-        good = jnp.isfinite(j) & grad_finite
-        g = jnp.where(good[:, None], g, 0.0)
-        updates, state = jax.vmap(opt.update)(g, state, w)
-        updates = jnp.where(good[:, None], updates, 0.0)
-        return optax.apply_updates(w, updates), state, j, aux, good, grad_finite
 
-    w = w0
-    state = jax.vmap(opt.init)(w)
+def _descend(pb: _Problem, cost_fn, norms, log) -> TuneResult:
+    """Adam from every start at once (see `iterate`), with the history, the events (a
+    finite rollout with a non-finite gradient: a numerical failure of the gradient, not of
+    the gains, never skipped silently) and the log line of each iteration."""
+    names, lows, starts = pb.gains.names, pb.gains.lows, pb.inits.shape[0]
+    steady, _ = pb.options.windows(pb.t1)
     hist = {"cost": [], "rms_error_steady": [], "observer_margin_ceiling": [], "rejected": [], "params": [],
             "nonfinite_gradient": []}
     events = []
-    best_j = np.full(starts, np.inf)
-    best_w = np.asarray(w0).copy()
     t_start = time.perf_counter()
-    stopped = None
-    for it in range(steps + 1):
-        w_prev = np.asarray(w)
-        if it > 0:
-            # An update that sends a gain to inf/NaN, or onto its constraint's bound (exp(w)
-            # underflows to 0), is too large a learning rate: every later rollout at it is
-            # meaningless, so stop here and say so (meta["stopped"]).
-            x = np.asarray(to_constrained(jnp.asarray(w_prev), lows))
-            bad = ~np.all(np.isfinite(x) & (x > lows), axis=1)
-            if bad.any():
-                k = int(np.nonzero(bad)[0][0])
-                vals = ", ".join(f"{n} = {v:g}" for n, v in zip(names, x[k], strict=True))
-                stopped = (f"stopped at iteration {it} of {steps}: the update of iteration {it - 1} gave non-finite "
-                           f"gains (or gains on their constraint bound) for start(s) {np.nonzero(bad)[0].tolist()} "
-                           f"({vals}); learning_rate={learning_rate:g} is too large. The best finite iterate so far "
-                           "is kept")
-                if log is not None:
-                    log(stopped)
-                break
-        w, state, j, (rms, ceiling, ok), good, grad_finite = step(w, state)
-        j, rms, ceiling, good, grad_finite = map(np.asarray, (j, rms, ceiling, good, grad_finite))
+
+    def record(it, w_prev, j, aux, good, grad_finite):
+        rms, ceiling, _ = aux
+        x = np.asarray(to_constrained(w_prev, lows))
         nan_grad = np.isfinite(j) & ~grad_finite
         for k in np.nonzero(nan_grad)[0].tolist():
-            # A finite rollout whose gradient is not finite is a numerical failure of the
-            # gradient, not of the gains: say so, with the point, never skip it silently.
-            vals = ", ".join(f"{n} = {v:.10g}" for n, v in zip(names, np.asarray(to_constrained(w_prev, lows))[k],
-                                                                strict=True))
+            vals = ", ".join(f"{n} = {v:.10g}" for n, v in zip(names, x[k], strict=True))
             msg = (f"iteration {it}, start {k}: finite cost {j[k]:.6g} but a non-finite gradient at {vals}; "
                    "the step was rejected")
             events.append({"iteration": it, "start": k, "kind": "nonfinite_gradient", "cost": float(j[k]),
                            "message": msg})
             if log is not None:
                 log(msg)
-        improved = np.isfinite(j) & (j < best_j)
-        best_j = np.where(improved, j, best_j)
-        best_w[improved] = w_prev[improved]
-        if not good.all():
-            # A rollout that failed at w_prev (diverged, budget exhausted, non-finite
-            # gradient): back off halfway to the best point of that start, instead of
-            # retrying the same failing point at every later iteration.
-            w_np = np.asarray(w).copy()
-            w_np[~good] = best_w[~good] + 0.5 * (w_prev[~good] - best_w[~good])
-            w = jnp.asarray(w_np)
-        hist["cost"].append(j)
-        hist["rms_error_steady"].append(rms)
-        hist["observer_margin_ceiling"].append(ceiling)
-        hist["rejected"].append(~good)
-        hist["nonfinite_gradient"].append(nan_grad)
-        hist["params"].append(np.asarray(to_constrained(w_prev, lows)))
+        for key, v in zip(hist, (j, rms, ceiling, ~good, x, nan_grad), strict=True):
+            hist[key].append(v)
         k = int(np.nanargmin(np.where(np.isfinite(j), j, np.inf)))
         if log is not None:
-            log(f"iter {it:3d}  cost {j[k]:.4g}  rms e [{steady[0]:g},{t1:g}] s {rms[k]:.3e} m  "
-            f"observer margin ceiling {ceiling[k]:.4g}  rejected {int(np.sum(~good))}/{starts}  "
-            f"({time.perf_counter() - t_start:.0f} s)")
+            log(f"iter {it:3d}  cost {j[k]:.4g}  rms e [{steady[0]:g},{pb.t1:g}] s {rms[k]:.3e} m  "
+                f"observer margin ceiling {ceiling[k]:.4g}  rejected {int(np.sum(~good))}/{starts}  "
+                f"({time.perf_counter() - t_start:.0f} s)")
+
+    opt, described = optimiser(pb.learning_rate)
+    best_w, best_j, stopped = iterate(guarded_step(cost_fn, opt, batched=True), to_unconstrained(pb.inits, lows),
+                                      opt, lows=lows, names=names, steps=pb.steps, learning_rate=pb.learning_rate,
+                                      record=record, log=log)
     final = np.asarray(to_constrained(jnp.asarray(best_w), lows))
     bs = int(np.argmin(best_j))
+    meta = _tune_meta(pb, norms, described, time.perf_counter() - t_start, float(best_j[bs]), stopped, hist,
+                      events)
     best_gains = {n: float(v) for n, v in zip(names, final[bs], strict=True)}
-    meta = {
-        "units": plant_units(plant),
-        "controller": controller.display_name(),
-        "tuned": names,
-        "constraints": {n: lower_bound(n, iota, controller)[1] for n in names},
-        **options.describe(t1),
-        "weights": dataclasses.asdict(weights) if dataclasses.is_dataclass(weights) else {
-            f: getattr(weights, f) for f in ("tracking", "effort", "chattering", "margin", "itae", "tracking_term")},
+    return TuneResult(names, pb.inits, final, bs, best_gains, {k: np.stack(v) for k, v in hist.items()}, meta)
+
+
+def _tune_meta(pb: _Problem, norms, optimiser_text, wall, best_cost, stopped, hist, events) -> dict:
+    """How a [`TuneResult`][] was obtained (its `meta`)."""
+    return {
+        "units": plant_units(pb.plant),
+        "controller": pb.controller.display_name(),
+        "tuned": pb.gains.names,
+        "constraints": pb.gains.constraints,
+        **pb.options.describe(pb.t1),
+        "weights": dataclasses.asdict(pb.weights),
         "normalisation_at_initial_guess": dict(zip(("tracking", "effort", "chattering", "margin"), norms, strict=True)),
-        "optimiser": f"adam(lr={learning_rate}) + clip_by_global_norm(1) + skip non-finite",
-        "steps": steps,
-        "starts": starts,
-        "spread": spread,
-        "seed": seed,
-        "wall_time_s": time.perf_counter() - t_start,
-        "best_cost": float(best_j[bs]),
+        "optimiser": optimiser_text,
+        "steps": pb.steps,
+        "starts": pb.inits.shape[0],
+        "spread": pb.spread,
+        "seed": pb.seed,
+        "wall_time_s": wall,
+        "best_cost": best_cost,
         "stopped": stopped,
         "completed_iterations": len(hist["cost"]),
         "events": events,
-        "sampled_loop": None if sampled is None else sampled.describe(t1),
+        "sampled_loop": None if pb.sampled is None else pb.sampled.describe(pb.t1),
         "nonfinite_gradients": len(events),
         "initial_cost": float(np.asarray(hist["cost"][0])[0]),
     }
-    history = {k: np.stack(v) for k, v in hist.items()}
-    return TuneResult(names, inits, final, bs, best_gains, history, meta)
+
+
 DEFAULT_TUNE_PARAMS = DEFAULT_PARAMS
 """The gains `tune` adjusts by default: kappa1-3, omega2-3, gamma2-3."""

@@ -9,8 +9,8 @@ import sys
 import numpy as np
 
 from ..._batch._generalise import evaluate_generalisation
-from ..._batch._params import resolve
-from ..._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, default_tune_params, lower_bound, tune
+from ..._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, default_tune_params, tune
+from ..._batch._tuning_setup import tuned_gains
 from ..._certificate import certify
 from .._io import check_output_path, write_figure, write_json
 from .._tables import format_evaluation
@@ -69,9 +69,10 @@ def _certificate_lines(controller, tuned, plant):
     return {"initial_observer_margin_best_Q": m0, "tuned_observer_margin_best_Q": m1, "all_hold": d1["all_hold"]}
 
 
-def run(args) -> int:
-    # Everything is checked before anything is compiled: output paths, numbers, gain names
-    # and their constraints, memory.
+def _checked(args):
+    """Everything checked before anything is compiled: output paths, numbers, gain names
+    and their constraints, memory. Returns `(t1, plant, controller, reference, names,
+    options, weights)`."""
     check_output_path(args.out, ".json", "--out")
     if args.plot:
         check_output_path(args.plot, ".png", "--plot")
@@ -87,6 +88,19 @@ def run(args) -> int:
             raise CLIError(f"{flag} must be a finite number >= 0; got {v!r}")
     t1 = check_t1(args.t1)
     plant, controller, ref = setup(args)
+    names = _checked_names(args, plant, controller)
+    options = options_from(args, TUNE_OPTIONS)
+    options.check(t1)
+    # Forward and reverse pass keep about the metric grid of every start (and its cotangent).
+    check_memory(t1, options, batch=2 * args.starts, fix="shorten --t1 or use fewer --starts")
+    weights = CostWeights(tracking=1.0, effort=args.w_effort, chattering=args.w_chattering, margin=args.w_margin,
+                          tracking_term=args.tracking_term)
+    return t1, plant, controller, ref, names, options, weights
+
+
+def _checked_names(args, plant, controller) -> list[str]:
+    """The gains of `--params` (or the default ones), each a gain of the controller and
+    inside its constraint (the library's `tuned_gains` check, named after the flag)."""
     names = (list(default_tune_params(controller)) if args.params is None
              else [n.strip() for n in args.params.split(",") if n.strip()])
     if not names:
@@ -101,19 +115,15 @@ def run(args) -> int:
     if unknown:
         raise CLIError(f"unknown gain to tune {unknown} in --params for controller {controller.display_name()!r}; "
                        f"its gains: {tunable}")
-    resolve(plant, controller, names, what="gain to tune (--params)")
-    iota = controller.iota
-    gains = controller.gains()
-    for n in names:
-        lo, why = lower_bound(n, iota, controller)
-        if not float(gains[n]) > lo:
-            raise CLIError(f"--params: the initial {n} = {float(gains[n]):g} violates {why} (needs > {lo:g})")
-    options = options_from(args, TUNE_OPTIONS)
-    options.check(t1)
-    # Forward and reverse pass keep about the metric grid of every start (and its cotangent).
-    check_memory(t1, options, batch=2 * args.starts, fix="shorten --t1 or use fewer --starts")
-    weights = CostWeights(tracking=1.0, effort=args.w_effort, chattering=args.w_chattering, margin=args.w_margin,
-                          tracking_term=args.tracking_term)
+    try:
+        tuned_gains(plant, controller, names, what="gain to tune (--params)")
+    except ValueError as e:
+        raise CLIError(f"--params: {e}") from None
+    return names
+
+
+def run(args) -> int:
+    t1, plant, controller, ref, names, options, weights = _checked(args)
     print(f"ehsjax tune: {args.controller!r} on preset {args.preset!r}, tuning {names}, t1 = {t1:g} s, "
           f"{args.steps} steps x {args.starts} start(s)")
     res = tune(plant, controller, names, ref, t1, steps=args.steps, starts=args.starts, seed=args.seed,
