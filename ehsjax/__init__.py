@@ -147,8 +147,8 @@ from ._certificate import margins_of as margins_of
 from ._batch._spec import Spec as Spec
 from ._batch._scenario import scenario_certificate as scenario_certificate
 from ._batch._scenario import ScenarioCertificate as ScenarioCertificate
-from ._batch._scenario import scenario_sample_size as scenario_sample_size
-from ._batch._scenario import violation_bound as violation_bound
+from ._batch._binomial import scenario_sample_size as scenario_sample_size
+from ._batch._binomial import violation_bound as violation_bound
 from ._batch._falsify import falsify as falsify
 from ._batch._falsify import FalsificationResult as FalsificationResult
 

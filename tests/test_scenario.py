@@ -18,8 +18,9 @@ import pytest
 import ehsjax
 from ehsjax._app._cli import main
 from ehsjax._batch import _scenario
-from ehsjax._batch._scenario import binomial_cdf, statement, violation_lower_bound
+from ehsjax._batch._binomial import binomial_cdf, statement, violation_lower_bound
 from ehsjax._batch._spec import FAILED_MARGIN
+from ehsjax._core._json import strict_json
 
 T1 = 0.2  # steady window [0.1, 0.2] s
 SPEC = ehsjax.Spec(e_max=4e-3, u_max=150.0)
@@ -293,5 +294,73 @@ def test_cli_scenario_checks_output_folder_first(tmp_path, capsys):
 
 
 def test_json_is_strict_for_failed_runs():
-    clean, n = _scenario.strict_json({"a": [1.0, math.inf, np.float64(np.nan)], "b": np.array([np.inf])})
+    clean, n = strict_json({"a": [1.0, math.inf, np.float64(np.nan)], "b": np.array([np.inf])})
     assert clean == {"a": [1.0, None, None], "b": [None]} and n == 3
+
+
+# ---- one plant box, one spread check -------------------------------------------------
+def test_spread_is_one_check_on_the_open_interval(loop):
+    # Monte Carlo refused 0 and the scenario box accepted it; both now refuse it (a box of
+    # zero width holds only the nominal plant) and 1 (a parameter would reach 0).
+    from ehsjax._batch._box import parameter_box
+    from ehsjax._batch._montecarlo import check_montecarlo
+
+    plant, c = loop
+    for bad in (0.0, 1.0, -0.1, 1.5, float("nan"), True, "0.2"):
+        for call in (lambda: parameter_box(plant, bad), lambda: check_montecarlo(4, bad),
+                     lambda: ehsjax.scenario_certificate(plant, c, SPEC, epsilon=0.1, beta=0.1, spread=bad)):
+            with pytest.raises(ValueError, match=r"spread must be a number in \(0, 1\)"):
+                call()
+    assert parameter_box(plant, 0.5, ("m",)) == {"m": (0.327 * 0.5, 0.327 * 1.5)}
+
+
+@pytest.mark.parametrize("argv", [["montecarlo", "--samples", "2", "--out", "x.npz"],
+                                  ["certify", "--scenario", "--out", "x.json"]])
+def test_cli_spread_zero_is_refused_by_both_commands(tmp_path, capsys, argv):
+    argv = [a if not a.startswith("x.") else str(tmp_path / a) for a in argv]
+    assert main(argv + ["--controller", "pid", "--spread", "0"]) == 2
+    assert "spread must be a number in (0, 1)" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_one_box_builder_and_its_default_lists(loop):
+    from ehsjax._batch._box import default_parameters, parameter_box
+    from ehsjax._batch._generalise import PERTURBED
+    from ehsjax._plant import dc_motor_arm_preset
+
+    plant, _ = loop
+    # Monte Carlo draws the plant's own list; the scenario certificate and the
+    # generalisation check keep their published lists on the EHS models.
+    assert tuple(parameter_box(plant, 0.2)) == plant.uncertain_parameters() == tuple(ehsjax.MC_PARAMETERS)
+    assert _scenario.default_scenario_parameters(plant) == _scenario.SCENARIO_PARAMETERS
+    assert default_parameters(plant, PERTURBED) == PERTURBED
+    arm = dc_motor_arm_preset()
+    assert not set(_scenario.SCENARIO_PARAMETERS) <= set(arm.parameter_names())
+    assert _scenario.default_scenario_parameters(arm) == default_parameters(arm, PERTURBED) == tuple(
+        arm.uncertain_parameters())
+    box = parameter_box(plant, 0.2, ("m", "b1"), {"b1": (40.0, 60.0)})
+    assert box == {"m": pytest.approx((0.327 * 0.8, 0.327 * 1.2)), "b1": (40.0, 60.0)}
+    for names, over, word in [(("m", "m"), None, "repeated"), ((), None, "at least one"),
+                              (("m",), {"b1": (1.0, 2.0)}, "b1"), (("m",), {"m": (0.4, 0.3)}, "inverted"),
+                              (("m",), {"m": (0.3, math.inf)}, "finite"), (("m",), {"m": "ab"}, "pair")]:
+        with pytest.raises(ValueError, match=word):
+            parameter_box(plant, 0.2, names, over)
+
+
+def test_falsifier_box_given_needs_no_spread(loop):
+    from ehsjax._batch._falsify import _search_box
+
+    plant, _ = loop
+    assert _search_box(plant, None, {"m": (0.3, 0.4)}, None, 0.2) == {"m": (0.3, 0.4)}
+    assert set(_search_box(plant, None, None, None, 0.2)) == set(_scenario.SCENARIO_PARAMETERS)
+
+
+def test_result_records_count_their_non_finite_values(tmp_path):
+    # A result's to_dict() counts the values it wrote as null; the file writer adds no second note.
+    from ehsjax._core._json import json_text, write_json
+
+    clean, n = strict_json({"metrics": {"max_abs_u": np.inf}, "notes": []})
+    assert clean == {"metrics": {"max_abs_u": None}, "notes": []} and n == 1
+    text = write_json(tmp_path / "r.json", clean)
+    assert (tmp_path / "r.json").read_text() == text == json_text(clean)
+    assert _strict_loads(text)["notes"] == []

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import dataclasses
 import time
+from typing import NamedTuple
 
 import equinox as eqx
 import jax
@@ -32,20 +33,17 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from .._core._json import strict_json
 from .._core._metrics import compute_metrics
 from .._core._result import Result
+from .._core._validate import check_integer, check_real
 from .._loop._continuous import rollout, simulate
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
 from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
+from ._box import box_addresses, parameter_box
 from ._params import configure, random_samples
-from ._scenario import (
-    ScenarioCertificate,
-    _check_count,
-    box_addresses,
-    scenario_box,
-    strict_json,
-)
+from ._scenario import ScenarioCertificate, default_scenario_parameters
 from ._spec import FAILED_MARGIN, Spec
 from ._sweep import sweep
 
@@ -164,27 +162,10 @@ def _initial_points(init, box, names, starts, seed, target):
     return x0, np.clip((x0 - lo) / width, 0.0, 1.0), lo, hi, how
 
 
-def falsify(
-    plant,
-    controller,
-    spec: Spec,
-    box: dict | None = None,
-    *,
-    init=None,
-    target: str | None = None,
-    params=None,
-    spread: float = 0.2,
-    starts: int = 4,
-    steps: int = 10,
-    learning_rate: float = 0.1,
-    seed: int = 0,
-    random_seed: int | None = None,
-    random_baseline: bool = True,
-    reference=None,
-    t1: float = 2.0,
-    options: Options = DEFAULT_OPTIONS,
-    chunk_size: int = 64,
-    log=None,
+def falsify(plant, controller, spec: Spec, box: dict | None = None, *, init=None, target: str | None = None,
+            params=None, spread: float = 0.2, starts: int = 4, steps: int = 10, learning_rate: float = 0.1,
+            seed: int = 0, random_seed: int | None = None, random_baseline: bool = True, reference=None,
+            t1: float = 2.0, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, log=None,
 ) -> FalsificationResult:
     """Search the box for the plant with the smallest spec margin, by gradient.
 
@@ -211,24 +192,13 @@ def falsify(
 
     **Returns:** a [`FalsificationResult`][ehsjax.FalsificationResult].
     """
-    if not isinstance(spec, Spec):
-        raise ValueError(f"spec must be an ehsjax.Spec; got {spec!r}")
-    if target is not None and target not in spec.names:
-        raise ValueError(f"target must be None or one of the spec's conditions {list(spec.names)}; got {target!r}")
-    targets = spec.names if target is None else (target,)
-    starts = _check_count("starts", starts, low=1)
-    steps = _check_count("steps", steps, low=0)
-    seed = _check_count("seed", seed)
-    random_seed = seed + 1 if random_seed is None else _check_count("random_seed", random_seed)
-    if isinstance(learning_rate, bool) or not (isinstance(learning_rate, int | float) and 0 < learning_rate <= 1):
-        raise ValueError(f"learning_rate must be in (0, 1] (box widths per step); got {learning_rate!r}")
-    if box is None:
-        if isinstance(init, ScenarioCertificate):
-            box = dict(init.box)
-        else:
-            box = scenario_box(plant, params, spread)
-    else:
-        box = scenario_box(plant, list(box), 0.0, box)
+    targets = _check_target(spec, target)
+    starts = check_integer("starts", starts, minimum=1)
+    steps = check_integer("steps", steps)
+    seed = check_integer("seed", seed)
+    random_seed = seed + 1 if random_seed is None else check_integer("random_seed", random_seed)
+    check_real("learning_rate", learning_rate, lo=0.0, hi=1.0, lo_open=True)
+    box = _search_box(plant, init, box, params, spread)
     names = list(box)
     addrs = box_addresses(plant, controller, box)
     reference = plant_reference(plant, reference)
@@ -237,14 +207,79 @@ def falsify(
     x0, s0, lo, hi, init_how = _initial_points(init, box, names, starts, seed, target)
     starts = x0.shape[0]
     check_loop(plant, controller, reference)
-    ts = jnp.asarray(metric_grid(t1, options.metric_dt))
-    steady, transient_end = options.windows(t1)
+    loop = _Loop(plant, controller, addrs, reference, t1, options)
+    label = "smallest margin" if target is None else f"margin {target}"
+    descent = _descent_step(loop, spec, targets, lo, hi, learning_rate)
+    history = _descend(descent, s0, lo, hi, steps, label, log)
+    worst, sim = _worst_found(loop, spec, targets, names, history)
+    comparison = _comparison(label, history, worst["target_margin"], starts, steps)
+    rnd = None
+    if random_baseline:
+        rnd = _random_search(loop, spec, targets, box, starts * (steps + 1), random_seed, chunk_size)
+        comparison.update(_versus_random(history, worst["target_margin"], rnd))
+    meta = _falsify_meta(loop, init_how, learning_rate, steps, starts, seed, label)
+    return FalsificationResult(names, box, spec, history, worst, sim, rnd, comparison, meta)
+
+
+# ---- the steps of `falsify` ------------------------------------------------------------
+def _falsify_meta(loop, init_how, learning_rate, steps, starts, seed, label) -> dict:
+    return {
+        **loop.options.describe(loop.t1),
+        "controller": loop.controller.display_name(),
+        "plant_parameters": loop.plant.parameters(),
+        "units": plant_units(loop.plant),
+        "init": init_how,
+        "optimiser": f"adam(lr={learning_rate}) in box-normalised coordinates, projected (clipped) onto the box",
+        "surrogate": f"p-norm mean (p = {SURROGATE_P:g}) of |e|/e_max (steady) and |u|/u_max; hard min over conditions",
+        "steps": steps,
+        "starts": starts,
+        "seed": seed,
+        "target": label,
+    }
+
+
+class _Loop(NamedTuple):
+    """The closed loop every evaluation runs: the nominal objects, the box's addresses
+    and how to simulate."""
+
+    plant: object
+    controller: object
+    addrs: list
+    reference: object
+    t1: float
+    options: Options
+
+
+def _check_target(spec, target) -> tuple[str, ...]:
+    """The conditions whose smallest margin is driven down (all of the spec's, or one)."""
+    if not isinstance(spec, Spec):
+        raise ValueError(f"spec must be an ehsjax.Spec; got {spec!r}")
+    if target is not None and target not in spec.names:
+        raise ValueError(f"target must be None or one of the spec's conditions {list(spec.names)}; got {target!r}")
+    return spec.names if target is None else (target,)
+
+
+def _search_box(plant, init, box, params, spread) -> dict:
+    """The box searched: `box` (checked), else the certificate's given as `init`, else
+    `+-spread` around the plant on `params` (default `SCENARIO_PARAMETERS` on the EHS)."""
+    if box is not None:
+        return parameter_box(plant, names=list(box), box=box)
+    if isinstance(init, ScenarioCertificate):
+        return dict(init.box)
+    return parameter_box(plant, spread, default_scenario_parameters(plant) if params is None else params)
+
+
+def _descent_step(loop: _Loop, spec, targets, lo, hi, learning_rate):
+    """The compiled projected Adam step over all starts, in box coordinates `s in [0, 1]^P`:
+    `(s, state, active) -> (s_new, state, surrogate, exact target margin, result code)`,
+    and the optimiser state's initialiser."""
+    ts = jnp.asarray(metric_grid(loop.t1, loop.options.metric_dt))
+    steady, transient_end = loop.options.windows(loop.t1)
     lo_j, hi_j = jnp.asarray(lo), jnp.asarray(hi)
 
     def evaluate(s):
-        theta = lo_j + s * (hi_j - lo_j)
-        p, c = configure(plant, controller, addrs, theta)
-        _, em, code, _ = rollout(p, c, reference, t1, None, ts, options)
+        p, c = configure(loop.plant, loop.controller, loop.addrs, lo_j + s * (hi_j - lo_j))
+        _, em, code, _ = rollout(p, c, loop.reference, loop.t1, None, ts, loop.options)
         sm = surrogate_margins(spec, ts, em, code, steady)
         j = jnp.min(jnp.stack([sm[k] for k in targets]))
         exact = spec.margins(compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady,
@@ -263,13 +298,18 @@ def falsify(
         s_new = jnp.clip(optax.apply_updates(s, updates), 0.0, 1.0)  # the projection onto the box
         return s_new, state, j, exact, code
 
-    label = "smallest margin" if target is None else f"margin {target}"
+    return step, jax.vmap(opt.init)
+
+
+def _descend(step_and_init, s0, lo, hi, steps, label, log) -> dict:
+    """Run `steps + 1` evaluations (the last evaluates the final iterate; its update is
+    discarded); a start whose run fails stops. Per iteration and start: the history."""
+    step, init = step_and_init
     s = jnp.asarray(s0)
-    state = jax.vmap(opt.init)(s)
-    active = jnp.ones(starts, dtype=bool)
+    state = init(s)
+    active = jnp.ones(s.shape[0], dtype=bool)
     hist = {"surrogate": [], "exact": [], "failed": [], "params": [], "wall_s": []}
     t_start = time.perf_counter()
-    # steps + 1 evaluations: the last one evaluates the final iterate (its update is discarded).
     for it in range(steps + 1):
         s_prev = np.asarray(s)
         s, state, j, exact, code = step(s, state, active)
@@ -282,79 +322,76 @@ def falsify(
         hist["wall_s"].append(time.perf_counter() - t_start)
         if log is not None:
             log(f"falsify iter {it:3d}  {label} exact {exact.min():.4g}  surrogate {j.min():.4g}  "
-                f"failed {int((code != 0).sum())}/{starts}  ({hist['wall_s'][-1]:.0f} s)")
-    history = {k: np.stack(v) for k, v in hist.items()}
-    grad_wall = float(history["wall_s"][-1])
+                f"failed {int((code != 0).sum())}/{s.shape[0]}  ({hist['wall_s'][-1]:.0f} s)")
+    return {k: np.stack(v) for k, v in hist.items()}
+
+
+def _worst_found(loop: _Loop, spec, targets, names, history) -> tuple[dict, object]:
+    """The iterate with the smallest exact target margin, re-run with `simulate`."""
     it_w, st_w = np.unravel_index(int(np.argmin(history["exact"])), history["exact"].shape)
     theta_w = history["params"][it_w, st_w]
-    p_w, c_w = configure(plant, controller, addrs, [float(v) for v in theta_w])
-    sim = simulate(p_w, c_w, reference, t1, options=options)
+    p_w, c_w = configure(loop.plant, loop.controller, loop.addrs, [float(v) for v in theta_w])
+    sim = simulate(p_w, c_w, loop.reference, loop.t1, options=loop.options)
     m_w = {k: float(v) for k, v in spec.margins(sim.metrics, sim.result).items()}
-    target_w = min(m_w[k] for k in targets)
     worst = {
         "params": {n: float(v) for n, v in zip(names, theta_w, strict=True)},
         "margins": m_w,
         "smallest_margin": min(m_w.values()),
-        "target_margin": target_w,
+        "target_margin": min(m_w[k] for k in targets),
         "violated": min(m_w.values()) < 0.0,
         "result": int(sim.result),
         "metrics": dict(sim.metrics),
         "found_at": {"iteration": int(it_w), "start": int(st_w)},
         "re_evaluated_with": "simulate",
     }
-    best_so_far = np.minimum.accumulate(history["exact"].min(axis=1))
-    comparison = {
+    return worst, sim
+
+
+def _comparison(label, history, target_w, starts, steps) -> dict:
+    return {
         "target": label,
         "start_worst_margin": float(history["exact"][0].min()),
         "gradient_worst_margin": target_w,
         "gradient_rollouts": int(starts * (steps + 1)),
         "gradient_rollouts_note": "each with a backward pass (value_and_grad)",
-        "gradient_wall_s_including_compile": grad_wall,
+        "gradient_wall_s_including_compile": float(history["wall_s"][-1]),
         "gradient_first_iteration_s_including_compile": float(history["wall_s"][0]),
     }
-    rnd = None
-    if random_baseline:
-        n_rand = starts * (steps + 1)
-        draws = random_samples(box, n_rand, random_seed)
-        res = sweep(plant, controller, draws, reference, t1, options=options, chunk_size=chunk_size,
-                    with_margins=False)
-        mr = spec.margins(res.metrics, res.result)
-        small = np.asarray(jnp.min(jnp.stack([mr[k] for k in targets]), axis=0))
-        i_r = int(np.argmin(small))
-        rnd = {
-            "n": n_rand,
-            "seed": random_seed,
-            "smallest": small,
-            "best_so_far": np.minimum.accumulate(small),
-            "worst_margin": float(small[i_r]),
-            "worst_params": {n: float(draws[n][i_r]) for n in names},
-            "worst_result": int(res.result[i_r]),
-            "wall_s_including_compile": float(res.meta["wall_time_s"]),
-            "first_chunk_s_including_compile": float(res.meta["first_chunk_s_including_compile"]),
-        }
-        g_w, r_w = target_w, rnd["worst_margin"]
-        beat = np.nonzero(best_so_far <= r_w)[0]
-        reach = np.nonzero(rnd["best_so_far"] <= g_w)[0]
-        comparison.update(
-            random_rollouts=n_rand,
-            random_worst_margin=r_w,
-            random_wall_s_including_compile=rnd["wall_s_including_compile"],
-            gradient_found_worse=bool(g_w < r_w),
-            gradient_iteration_reaching_random_worst=int(beat[0]) if beat.size else None,
-            gradient_s_to_reach_random_worst=float(history["wall_s"][beat[0]]) if beat.size else None,
-            random_samples_to_reach_gradient_worst=int(reach[0]) + 1 if reach.size else None,
-        )
-    meta = {
-        **options.describe(t1),
-        "controller": controller.display_name(),
-        "plant_parameters": plant.parameters(),
-        "units": plant_units(plant),
-        "init": init_how,
-        "optimiser": f"adam(lr={learning_rate}) in box-normalised coordinates, projected (clipped) onto the box",
-        "surrogate": f"p-norm mean (p = {SURROGATE_P:g}) of |e|/e_max (steady) and |u|/u_max; hard min over conditions",
-        "steps": steps,
-        "starts": starts,
-        "seed": seed,
-        "target": label,
+
+
+def _random_search(loop: _Loop, spec, targets, box, n_rand, random_seed, chunk_size) -> dict:
+    """`n_rand` uniform random plants of the box, run by `sweep`: the baseline."""
+    draws = random_samples(box, n_rand, random_seed)
+    res = sweep(loop.plant, loop.controller, draws, loop.reference, loop.t1, options=loop.options,
+                chunk_size=chunk_size, with_margins=False)
+    mr = spec.margins(res.metrics, res.result)
+    small = np.asarray(jnp.min(jnp.stack([mr[k] for k in targets]), axis=0))
+    i_r = int(np.argmin(small))
+    return {
+        "n": n_rand,
+        "seed": random_seed,
+        "smallest": small,
+        "best_so_far": np.minimum.accumulate(small),
+        "worst_margin": float(small[i_r]),
+        "worst_params": {n: float(draws[n][i_r]) for n in box},
+        "worst_result": int(res.result[i_r]),
+        "wall_s_including_compile": float(res.meta["wall_time_s"]),
+        "first_chunk_s_including_compile": float(res.meta["first_chunk_s_including_compile"]),
     }
-    return FalsificationResult(names, box, spec, history, worst, sim, rnd, comparison, meta)
+
+
+def _versus_random(history, g_w, rnd) -> dict:
+    """How the gradient search and the random baseline compare: worst margins, the
+    iteration (and time) the gradient reached the random worst, and the other way round."""
+    r_w = rnd["worst_margin"]
+    beat = np.nonzero(np.minimum.accumulate(history["exact"].min(axis=1)) <= r_w)[0]
+    reach = np.nonzero(rnd["best_so_far"] <= g_w)[0]
+    return dict(
+        random_rollouts=rnd["n"],
+        random_worst_margin=r_w,
+        random_wall_s_including_compile=rnd["wall_s_including_compile"],
+        gradient_found_worse=bool(g_w < r_w),
+        gradient_iteration_reaching_random_worst=int(beat[0]) if beat.size else None,
+        gradient_s_to_reach_random_worst=float(history["wall_s"][beat[0]]) if beat.size else None,
+        random_samples_to_reach_gradient_worst=int(reach[0]) + 1 if reach.size else None,
+    )

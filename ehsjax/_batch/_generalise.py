@@ -7,6 +7,7 @@ import numpy as np
 from .._core._reference import SineSumReference
 from .._loop._continuous import simulate
 from .._loop._options import Options
+from ._box import default_parameters
 from ._sweep import sweep
 
 HELD_OUT_REFERENCES = (
@@ -17,6 +18,9 @@ HELD_OUT_REFERENCES = (
 )
 """Sum-of-sines references (as `SineSumReference.from_dict` input) never seen in tuning, used to test generalisation."""
 PERTURBED = ("m", "beta", "Ct", "b1", "b2", "Fext")
+"""Plant parameters `evaluate_generalisation` perturbs one at a time on the EHS models (the
+list of the published tuning tables, kept so they can be run again); another plant
+perturbs its `uncertain_parameters()`."""
 
 
 def _held_out_for(plant) -> tuple[dict, ...]:
@@ -48,7 +52,7 @@ def evaluate_generalisation(plant, before, after, t1: float, *, spread: float = 
     if references is None:
         references = _held_out_for(plant)
     if perturbed is None:
-        perturbed = PERTURBED if set(PERTURBED) <= set(plant.parameter_names()) else plant.uncertain_parameters()
+        perturbed = default_parameters(plant, PERTURBED)
     rows = []
 
     def row(kind, label, b, a):
@@ -75,8 +79,8 @@ def evaluate_generalisation(plant, before, after, t1: float, *, spread: float = 
                 cols[kk].append(base[kk] * (f if kk == k else 1.0))
             labels.append(f"{k} x {f:g}")
     params = {k: np.asarray(v) for k, v in cols.items()}
-    rb = sweep(plant, before, params, None, t1, options=options, chunk_size=len(labels), progress=False, with_margins=False)
-    ra = sweep(plant, after, params, None, t1, options=options, chunk_size=len(labels), progress=False, with_margins=False)
+    rb, ra = (sweep(plant, c, params, None, t1, options=options, chunk_size=len(labels), progress=False,
+                    with_margins=False) for c in (before, after))
     for i, lab in enumerate(labels):
         row("perturbed plant", lab, rb.metrics["rms_error_steady"][i], ra.metrics["rms_error_steady"][i])
     return {"rows": rows, "t1": t1, "steady_window": sb.meta["steady_window"], "solver": options.solver.describe()}

@@ -14,12 +14,13 @@ information pattern says).
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
 from .._core._result import Result
+from .._core._validate import check_integer, check_spread
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon
+from ._box import parameter_box
 from ._params import random_samples
 from ._sweep import SweepResult, sweep
 
@@ -47,27 +48,8 @@ class MonteCarloResult(Result):
 
 
 def check_montecarlo(samples, spread) -> tuple[int, float]:
-    if isinstance(samples, bool) or not isinstance(samples, int | np.integer) or samples <= 0:
-        raise ValueError(f"samples must be a positive integer; got samples={samples!r}")
-    if isinstance(spread, bool) or not isinstance(spread, int | float | np.floating):
-        raise ValueError(f"spread must be a number in (0, 1); got spread={spread!r}")
-    spread = float(spread)
-    if not (math.isfinite(spread) and 0.0 < spread < 1.0):
-        raise ValueError(f"spread must be in (0, 1) (a relative half-width: 0.2 = +-20%); got spread={spread!r}")
-    return int(samples), spread
-
-
-def parameter_box(plant, spread: float, names=MC_PARAMETERS) -> dict[str, tuple[float, float]]:
-    """`name -> (lo, hi)`, `+-spread` relative around the plant's values."""
-    base = plant.parameters()
-    missing = [n for n in names if n not in base]
-    if missing:
-        raise ValueError(f"plant {type(plant).__name__} has no parameter(s) {missing}; known: {sorted(base)}")
-    box = {}
-    for n in names:
-        a, b = base[n] * (1.0 - spread), base[n] * (1.0 + spread)
-        box[n] = (min(a, b), max(a, b))
-    return box
+    """`(samples, spread)` checked: a positive integer and a spread in (0, 1) (`check_spread`)."""
+    return check_integer("samples", samples, minimum=1), check_spread(spread)
 
 
 def summarise(res: SweepResult) -> dict:
@@ -94,11 +76,9 @@ def montecarlo(plant, controller, samples: int, spread: float = 0.2, seed: int =
     `sampled` (an `ehsjax.SampledLoop`): every sample runs that digital sampled loop
     (as `ehsjax.sweep(..., sampled=)` does; `sweep.meta["sampled_loop"]` records it)."""
     samples, spread = check_montecarlo(samples, spread)
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer; got seed={seed!r}")
+    seed = check_integer("seed", seed)
     t1 = check_horizon(t1)
-    names = plant.uncertain_parameters() if names is None else names
-    box = parameter_box(plant, spread, tuple(names))
+    box = parameter_box(plant, spread, names)
     params = random_samples(box, samples, int(seed))
     res = sweep(plant, controller, params, reference, t1, options=options, chunk_size=chunk_size, progress=progress,
                 checkpoint=checkpoint, resume=resume,

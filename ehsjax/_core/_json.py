@@ -1,11 +1,16 @@
-"""Strict JSON: numpy values as Python values, non-finite numbers as null."""
+"""Strict JSON, the one way ehsjax writes it: numpy and jax values as Python values, every
+non-finite number (NaN, +-Infinity, which strict JSON has no spelling for) as null, and a
+file written atomically with a note saying which keys were replaced."""
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
+
+from ._atomic import atomic_write
 
 
 def json_ready(doc):
@@ -43,3 +48,39 @@ def json_ready(doc):
         return str(o)
 
     return walk(doc, ""), bad
+
+
+def strict_json(doc):
+    """`(clean, count)`: `json_ready(doc)` with the number of values it replaced, which
+    is what a result's `to_dict()` reports in its `notes`."""
+    clean, bad = json_ready(doc)
+    return clean, len(bad)
+
+
+def _note(bad: list[str]) -> str:
+    shown = ", ".join(bad[:20]) + (f" and {len(bad) - 20} more" if len(bad) > 20 else "")
+    return f"{len(bad)} non-finite value(s) (not a number or infinite) written as null: {shown}"
+
+
+def json_text(doc) -> str:
+    """`doc` as indented, strict JSON text: non-finite values are null, and (for a dict)
+    a `notes` entry says which keys they were, after any notes `doc` already has."""
+    clean, bad = json_ready(doc)
+    if bad and isinstance(clean, dict):
+        notes = clean.get("notes")
+        notes = list(notes) if isinstance(notes, list) else ([] if notes is None else [notes])
+        clean["notes"] = notes + [_note(bad)]
+    return json.dumps(clean, indent=2, allow_nan=False)
+
+
+def write_json(path: str | Path, doc) -> str:
+    """Write `doc` to `path` as `json_text(doc)` (strict JSON, no NaN/Infinity),
+    atomically (`atomic_write`); returns the text written."""
+    text = json_text(doc)
+
+    def write(tmp):
+        with open(tmp, "w") as f:
+            f.write(text)
+
+    atomic_write(path, write, ".json")
+    return text

@@ -12,7 +12,6 @@ from ..._batch._scenario import (
     check_scenario_inputs,
     default_scenario_parameters,
     scenario_certificate,
-    strict_json,
 )
 from ..._batch._spec import Spec
 from ..._certificate import certify
@@ -21,7 +20,7 @@ from .._certificate_table import format_certificate
 from .._inputs import load_json_object
 from .._io import check_output_path, write_figure, write_json
 from .._progress import progress_bar
-from ._common import CLIError, add_common, add_solver, how, options_from, setup
+from ._common import CLIError, add_common, add_solver, check_count, how, options_from, setup
 from ._grammar import deprecated
 
 HELP = ("stability conditions (72), Gamma1, Gamma2, C (69), Tc (70), bound (71); "
@@ -121,6 +120,47 @@ def _falsification_plot_path(plot: str) -> str:
 
 def _run_scenario(args) -> int:
     # Every input and output path is checked here, before anything is compiled.
+    a, spec, t1, names = _scenario_request(args)
+    plant, controller, ref = setup(args)
+    names = default_scenario_parameters(plant) if names is None else names
+    options = options_from(args)
+    options.check(t1)
+    # The certificate's own checks (epsilon, beta, box, parameter names, seed, N), still before any run.
+    _, _, n, _, _ = check_scenario_inputs(plant, controller, spec, a["epsilon"], a["beta"], args.samples, a["seed"],
+                                          names, a["spread"], None)
+    if args.falsify and a["falsify_starts"] > n:
+        raise CLIError(f"--falsify-starts {a['falsify_starts']} exceeds the {n} samples it starts from")
+    print(f"ehsjax certify --scenario: {controller.display_name()!r} on preset {args.preset!r}; N = {n} plants "
+          f"uniform in +-{100 * a['spread']:g}% of {list(names)}, seed {a['seed']}; spec: stable, steady max |e| <= "
+          f"{spec.e_max:g} {plant.output_unit()}, max |u| <= {spec.u_max:g} {plant.input_unit()}"
+          + (f", rms <= {spec.rms_max:g} {plant.output_unit()}" if spec.rms_max else ""))
+    cert = scenario_certificate(plant, controller, spec, n_samples=n, epsilon=a["epsilon"], beta=a["beta"],
+                                spread=a["spread"], params=names, seed=a["seed"], reference=ref, t1=t1,
+                                options=options, chunk_size=a["chunk_size"], progress=progress_bar("certify"))
+    _print_scenario(cert)
+    doc = None
+    if args.json:
+        # Written now, and again with the falsification: a long search never costs the certificate.
+        doc = _scenario_doc(args, cert, controller, a["spread"])
+        write_json(args.json, doc)
+        print(f"wrote {args.json}")
+    if args.plot:
+        from .._plot import fig_scenario
+
+        write_figure(args.plot, fig_scenario(cert))
+        print(f"wrote {args.plot}")
+    if args.falsify:
+        fals = falsify(plant, controller, spec, init=cert, target=args.falsify_target, starts=a["falsify_starts"],
+                       steps=a["falsify_steps"], seed=a["seed"], reference=ref, t1=t1, options=options,
+                       chunk_size=a["chunk_size"], log=print)
+        _report_falsification(args, fals, doc)
+    return 0
+
+
+def _scenario_request(args):
+    """The checked scenario request: `(settings with defaults, spec, t1, names or None)`;
+    refuses options of the (72) report, falsifier options without `--falsify`, and bad
+    output paths, numbers and names."""
     extra = _given(args, _ONLY_72)
     if extra:
         raise CLIError(f"{', '.join(extra)}: option(s) of the (72) certificate, not used with --scenario")
@@ -141,27 +181,13 @@ def _run_scenario(args) -> int:
     names = None if a["params"] is None else tuple(n.strip() for n in a["params"].split(",") if n.strip())
     if names is not None and not names:
         raise CLIError("--params names no plant parameter")
-    if a["chunk_size"] <= 0:
-        raise CLIError(f"--chunk-size must be a positive integer; got {a['chunk_size']}")
-    for flag, key in (("--falsify-starts", "falsify_starts"), ("--falsify-steps", "falsify_steps")):
-        if a[key] < (1 if key == "falsify_starts" else 0):
-            raise CLIError(f"{flag} must be {'positive' if key == 'falsify_starts' else '>= 0'}; got {a[key]}")
-    plant, controller, ref = setup(args)
-    names = default_scenario_parameters(plant) if names is None else names
-    options = options_from(args)
-    options.check(t1)
-    # The certificate's own checks (epsilon, beta, box, parameter names, seed, N), still before any run.
-    _, _, n, _, box = check_scenario_inputs(plant, controller, spec, a["epsilon"], a["beta"], args.samples, a["seed"],
-                                            names, a["spread"], None)
-    if args.falsify and a["falsify_starts"] > n:
-        raise CLIError(f"--falsify-starts {a['falsify_starts']} exceeds the {n} samples it starts from")
-    print(f"ehsjax certify --scenario: {controller.display_name()!r} on preset {args.preset!r}; N = {n} plants "
-          f"uniform in +-{100 * a['spread']:g}% of {list(names)}, seed {a['seed']}; spec: stable, steady max |e| <= "
-          f"{spec.e_max:g} {plant.output_unit()}, max |u| <= {spec.u_max:g} {plant.input_unit()}"
-          + (f", rms <= {spec.rms_max:g} {plant.output_unit()}" if spec.rms_max else ""))
-    cert = scenario_certificate(plant, controller, spec, n_samples=n, epsilon=a["epsilon"], beta=a["beta"],
-                                spread=a["spread"], params=names, seed=a["seed"], reference=ref, t1=t1,
-                                options=options, chunk_size=a["chunk_size"], progress=progress_bar("certify"))
+    check_count(a["chunk_size"], "--chunk-size")
+    check_count(a["falsify_starts"], "--falsify-starts")
+    check_count(a["falsify_steps"], "--falsify-steps", minimum=0)
+    return a, spec, t1, names
+
+
+def _print_scenario(cert) -> None:
     meta = cert.meta
     print(cert.statement)
     print(f"violations k = {cert.n_violations} of N = {cert.n_samples}; eps_k = {cert.epsilon_bound:.4g} at "
@@ -173,46 +199,32 @@ def _run_scenario(args) -> int:
     nm = cert.nominal
     print(f"nominal plant: smallest margin {nm['smallest_margin']:.4g} (result {nm['result']})")
     print(f"({how(meta)}; {meta['wall_time_s']:.1f} s wall for {meta['n_configs']} runs incl. compile)")
-    doc = None
-    if args.json:
-        # Written now, and again with the falsification: a long search never costs the certificate.
-        doc = cert.to_dict()
-        doc["how"].update(preset=args.preset, controller_preset=args.controller,
-                          plant_model=args.plant_model or "default for the controller")
-        doc.update(preset=args.preset, controller=args.controller, gains=controller.gains(), box_spread=a["spread"])
-        _write_strict(args.json, doc)
-        print(f"wrote {args.json}")
-    if args.plot:
-        from .._plot import fig_scenario
 
-        write_figure(args.plot, fig_scenario(cert))
-        print(f"wrote {args.plot}")
-    fals = None
-    if args.falsify:
-        fals = falsify(plant, controller, spec, init=cert, target=args.falsify_target, starts=a["falsify_starts"],
-                       steps=a["falsify_steps"], seed=a["seed"], reference=ref, t1=t1, options=options,
-                       chunk_size=a["chunk_size"], log=print)
-        c = fals.comparison
-        fw = fals.worst
-        print(f"falsification: worst {c['target']} {fw['target_margin']:.4g} (simulate, result {fw['result']}) "
-              f"from {c['start_worst_margin']:.4g} at the starts, in {c['gradient_rollouts']} rollouts + gradients, "
-              f"{c['gradient_wall_s_including_compile']:.0f} s; random: {c['random_worst_margin']:.4g} "
-              f"in {c['random_rollouts']} rollouts, {c['random_wall_s_including_compile']:.0f} s")
-        print("  worst found: " + ", ".join(f"{k} = {v:.4g}" for k, v in fw["params"].items()))
-    if args.plot and fals is not None:
+
+def _scenario_doc(args, cert, controller, spread) -> dict:
+    """The certificate's record with what the command line chose (preset, controller, gains)."""
+    doc = cert.to_dict()
+    doc["how"].update(preset=args.preset, controller_preset=args.controller,
+                      plant_model=args.plant_model or "default for the controller")
+    doc.update(preset=args.preset, controller=args.controller, gains=controller.gains(), box_spread=spread)
+    return doc
+
+
+def _report_falsification(args, fals, doc) -> None:
+    """Print the falsifier's outcome; write its figure and the record with it, where asked."""
+    c = fals.comparison
+    fw = fals.worst
+    print(f"falsification: worst {c['target']} {fw['target_margin']:.4g} (simulate, result {fw['result']}) "
+          f"from {c['start_worst_margin']:.4g} at the starts, in {c['gradient_rollouts']} rollouts + gradients, "
+          f"{c['gradient_wall_s_including_compile']:.0f} s; random: {c['random_worst_margin']:.4g} "
+          f"in {c['random_rollouts']} rollouts, {c['random_wall_s_including_compile']:.0f} s")
+    print("  worst found: " + ", ".join(f"{k} = {v:.4g}" for k, v in fw["params"].items()))
+    if args.plot:
         from .._plot import fig_falsification
 
         write_figure(_falsification_plot_path(args.plot), fig_falsification(fals))
         print(f"wrote {_falsification_plot_path(args.plot)}")
-    if doc is not None and fals is not None:
+    if doc is not None:
         doc["falsification"] = fals.to_dict()
-        _write_strict(args.json, doc)
+        write_json(args.json, doc)
         print(f"wrote {args.json} (with the falsification)")
-    return 0
-
-
-def _write_strict(path, doc):
-    doc, n_bad = strict_json(doc)
-    if n_bad:
-        doc.setdefault("notes", []).append(f"{n_bad} further non-finite value(s) written as null")
-    write_json(path, doc)
