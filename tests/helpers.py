@@ -3,7 +3,7 @@ import jax.numpy as jnp
 import numpy as np
 
 import ehsjax as ej
-from ehsjax._loop._continuous import _vector_field
+from ehsjax._loop._continuous import vector_field
 
 
 def random_state(key, plant, controller, reference, scale=0.3):
@@ -17,7 +17,7 @@ def random_state(key, plant, controller, reference, scale=0.3):
 
 def time_derivative(fn, t, y, args):
     """d/dt fn(t, y(t)) along the closed-loop flow."""
-    dy = _vector_field(t, y, args)
+    dy = vector_field(t, y, args)
     _, dfn = jax.jvp(lambda tt, yy: fn(tt, yy), (jnp.asarray(t), y), (jnp.asarray(1.0), dy))
     return dfn
 

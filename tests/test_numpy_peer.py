@@ -10,7 +10,6 @@ import pytest
 from jax.flatten_util import ravel_pytree
 
 import ehsjax as ej
-from ehsjax._loop._continuous import _vector_field
 from ehsjax._designs import make_controller
 
 _PATH = Path(__file__).resolve().parents[1] / "benchmarks" / "numpy_peer.py"
@@ -77,7 +76,7 @@ def test_rhs_equals_jax_vector_field(name):
     perm, unravel = _permutation(name, y0)
     # same initial state
     np.testing.assert_array_equal(peer.initial_state(plant_params, gains, name), np.asarray(ravel_pytree(y0)[0])[perm])
-    vf = jax.jit(lambda t, y: ravel_pytree(_vector_field(t, y, (plant, controller, reference)))[0])
+    vf = jax.jit(lambda t, y: ravel_pytree(ej.vector_field(t, y, (plant, controller, reference)))[0])
     rng = np.random.default_rng(7)
     key = jax.random.PRNGKey(3)
     from helpers import random_state

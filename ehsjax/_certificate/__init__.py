@@ -91,7 +91,6 @@ Conventions and decisions (the paper leaves them open):
   never below the one at `Q = I`.
 """
 
-from ._best_q import _search as _search
 from ._best_q import best_observer_q as best_observer_q
 from ._conditions import CONDITION_NAMES as CONDITION_NAMES
 from ._conditions import lyapunov_solve as lyapunov_solve

@@ -200,7 +200,7 @@ def _starts(A, sigma):
 # --------------------------------------------------------------------------------------
 
 
-def _search(A, sigma, iota, omega_bar, steps):
+def search_observer_q(A, sigma, iota, omega_bar, steps):
     """Run all starts at once (one compilation); return the best unscaled and the best
     rescaled result (the rescaled one ranges over every start, unscaled ones included)."""
     theta0, free = _starts(A, float(sigma))
@@ -239,6 +239,6 @@ def best_observer_q(
     (evaluated directly at the returned `Q`), `Q`, `P`, `scaling`, `A_scaled`,
     `g_scaled`, `log_ratio` (`log r`).
     """
-    return _search(A, sigma, iota, omega_bar, steps)[
+    return search_observer_q(A, sigma, iota, omega_bar, steps)[
         "rescaled" if rescale else "unscaled"
     ]

@@ -17,7 +17,7 @@ import numpy as np
 
 from .._core._observer import observer_matrix
 from .._core._result import Result
-from ._best_q import _search
+from ._best_q import search_observer_q
 from ._conditions import Margins, _design, _iota_value, checked_margins
 from ._lemma3 import lemma3_report
 
@@ -189,7 +189,7 @@ def _best_q(m: Margins, inp: _Inputs, optimise_Q, rescale, steps):
     unscaled `Q` (`None` without `optimise_Q`); `Q = I` wins a tie broken by rounding."""
     if not (bool(m.hurwitz) and (optimise_Q or rescale)):
         return None, None
-    search = _search(m.A, inp.sigma, inp.iota, inp.omega_bar, steps)
+    search = search_observer_q(m.A, inp.sigma, inp.iota, inp.omega_bar, steps)
     if not optimise_Q:
         return search, None
     best = dict(search["unscaled"])
@@ -254,7 +254,7 @@ def _sigma_check(inp: _Inputs, best, hurwitz, steps):
         diffs.append(_rel_diff(float(m1.observer), float(m2.observer)))
     if best is not None:
         A2 = observer_matrix(l2, jnp.asarray(delta), jnp.asarray(t), jnp.asarray(g_bar))
-        b2 = _search(A2, t, inp.iota, inp.omega_bar, steps)["unscaled"]
+        b2 = search_observer_q(A2, t, inp.iota, inp.omega_bar, steps)["unscaled"]
         diffs.append(_rel_diff(best["margin"], b2["margin"]))
     mx = max(diffs)
     return {"value": bool(mx <= 1e-6), "max_rel_diff": mx, "t": t, "note": _SIGMA_NOTE}

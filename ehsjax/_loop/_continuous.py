@@ -258,6 +258,3 @@ def simulate(
         stats={k: int(v) for k, v in stats.items()},
         meta=meta,
     )
-
-
-_vector_field = vector_field  # the name tests use
