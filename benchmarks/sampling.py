@@ -95,7 +95,7 @@ def tune_at_ts(argv):
     ap.add_argument("--bits", type=int, default=16)
     ap.add_argument("--tau-over-ts", default="0.1,1,3")
     ap.add_argument("--delta", default="500,1000,2000")
-    ap.add_argument("--methods", default="zoh,zoh[chi+zeta+theta]")
+    ap.add_argument("--methods", default="zoh,zoh[chi+zeta+theta]", help="euler, zoh or zoh[block+block]")
     ap.add_argument("--kappa-scale", default="1", help="factors on (kappa1, kappa2, kappa3)")
     ap.add_argument("--interval-steps", type=int, default=2000)
     ap.add_argument("--json", required=True)
@@ -117,8 +117,11 @@ def tune_at_ts(argv):
             g = {"tau2": r * Ts if r * Ts >= 1e-4 else 1e-4, "tau3": r * Ts if r * Ts >= 1e-4 else 1e-4, "delta": dl}
             g.update({f"kappa{i + 1}": float(base.kappa[i]) * ks for i in range(3)})
             c = base.with_gains(g)
-            exact = None if m == "zoh" else tuple(m[4:-1].split("+"))
-            lanes.append(ej.discretize(c, plant, ref, Ts, method="zoh", delay=a.delay, exact=exact))
+            if m == "euler":
+                lanes.append(ej.discretize(c, plant, ref, Ts, method="euler", delay=a.delay))
+            else:
+                exact = None if m == "zoh" else tuple(m[4:-1].split("+"))
+                lanes.append(ej.discretize(c, plant, ref, Ts, method="zoh", delay=a.delay, exact=exact))
             meta.append({"method": m, "tau2": g["tau2"], "tau3": g["tau3"], "delta": dl,
                          "kappa": [g["kappa1"], g["kappa2"], g["kappa3"]]})
         t0 = time.perf_counter()
@@ -248,7 +251,8 @@ def main():
     ap.add_argument("--ts", default="1e-5,1e-4,1e-3")
     ap.add_argument("--noise", default="0,1e-6,1e-5")
     ap.add_argument("--noise-ts", type=float, default=1e-4)
-    ap.add_argument("--updates", default="continuous,euler", help="controller-state updates (see ehsjax.simulate_sampled)")
+    ap.add_argument("--updates", default="continuous,euler",
+                    help="controller-state updates (see ehsjax.simulate_sampled)")
     ap.add_argument("--no-continuous", action="store_true")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()

@@ -73,6 +73,7 @@ failure the remaining intervals are zero-length solves
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 
@@ -237,131 +238,195 @@ def sampled_rollout(plant, controller, reference, t1: float, Ts: float, noise, s
         from ._discrete import discretize
 
         digital = discretize(controller, plant, reference, Ts, method=controller_update)
-    metric_dt, solver, bounds = options.metric_dt, options.solver, options.bounds
+    loop = _loop_of(plant, controller, reference, t1, Ts, options, save_samples, is_digital,
+                    make_sensor(noise) if sensor is None else sensor, digital, structure_Ts)
+    w = loop.sensor.draw(jax.random.PRNGKey(seed), loop.N)
+    ks = jnp.arange(loop.N)
+    xp0 = plant.initial_state()
+    cs0 = digital.init() if is_digital else controller.init(plant, reference)
+    carry0 = (xp0, cs0, jnp.asarray(float(options.solver.dt)), jnp.asarray(0))
+    (_, _, _, code), outs = jax.lax.scan(functools.partial(_sample, loop), carry0, (ks, w))
+    ts_grid, em = _metric_signals(loop, xp0, ks, outs[0], outs[1])
+    samples = None
+    if save_samples:
+        tk, xk, yk, uk, uak, ck = outs[3]
+        samples = {"t": tk, "x": xk, "y_meas": yk, "u": uk, "u_applied": uak, "controller_state": ck}
+    return ts_grid, em, code, jnp.sum(outs[2]), samples
+
+
+@dataclasses.dataclass(frozen=True)
+class _Loop:
+    """Everything one sample of `sampled_rollout` needs (static numbers, the models, the
+    interval solve's pieces; `Tk` and `n_live` may be traced)."""
+
+    plant: object
+    controller: object
+    reference: object
+    digital: object
+    sensor: Sensor
+    bounds: object
+    t1: float
+    Tk: object  # the sample period (the digital controller's leaf when digital)
+    N: int  # samples run
+    n_live: object  # samples inside [0, t1] (the rest are zero-length)
+    M: int  # metric points per interval
+    frac: jax.Array
+    max_steps: int
+    fixed_sub: int  # fixed-step solvers: steps per interval
+    dsolver: object
+    step_ctrl: object
+    zfield: object
+    scale: object
+    unscale: object
+    S: jax.Array
+    p: int  # physical states
+    event: object
+    save_samples: bool
+
+    @property
+    def is_digital(self) -> bool:
+        return self.digital is not None
+
+
+def _loop_of(plant, controller, reference, t1, Ts, options, save_samples, is_digital, sensor, digital, structure_Ts):
+    """The `_Loop` of one rollout: sample counts, budgets and the interval system."""
+    solver, bounds = options.solver, options.bounds
     ts_min, ts_max = (Ts, Ts) if structure_Ts is None else structure_Ts
     N = n_samples(t1, ts_min)
-    M = max(1, int(math.ceil(ts_max / metric_dt - 1e-9)))
+    M = max(1, int(math.ceil(ts_max / options.metric_dt - 1e-9)))
     max_steps, fixed_sub = interval_budget(solver, ts_max)
-    dsolver, ctrl = solver.build()
-    if sensor is None:
-        sensor = make_sensor(noise)
-    key = jax.random.PRNGKey(seed)
-    w = sensor.draw(key, N)
-    ks = jnp.arange(N)
-    frac = jnp.arange(1, M + 1, dtype=jnp.float64) / M
+    dsolver, step_ctrl = solver.build()
     Tk = digital.Ts if is_digital else Ts
     n_live = n_samples(t1, Ts) if structure_Ts is None else jnp.ceil(t1 / Tk - 1e-9)
-
-    # Integrated as one flat vector z = y / S (see `ehsjax._loop._state`); S travels in args.
+    zfield, scale, unscale, S = _interval_system(plant, controller, reference, is_digital, solver.scaled)
     p = int(jnp.size(plant.initial_state()))
-    if is_digital:  # the plant alone
-        S_p = plant.state_scale() if solver.scaled else jnp.ones(p)
-        S_p = jnp.asarray(S_p, jnp.float64)
+    return _Loop(plant, controller, reference, digital if is_digital else None, sensor, bounds, t1, Tk, N, n_live,
+                 M, jnp.arange(1, M + 1, dtype=jnp.float64) / M, max_steps, fixed_sub, dsolver, step_ctrl, zfield,
+                 scale, unscale, S, p, _divergence_event(p, bounds), save_samples)
+
+
+def _interval_system(plant, controller, reference, is_digital, scaled):
+    """`(field, scale, unscale, S)` of the flat vector `z = y / S` integrated between samples
+    (see `ehsjax._loop._state`): the plant alone for a digital controller, else the plant
+    and the controller's states; `S` travels in the solve's args."""
+    if is_digital:
+        S_p = jnp.asarray(plant.state_scale() if scaled else jnp.ones(int(jnp.size(plant.initial_state()))),
+                          jnp.float64)
 
         def zfield(t, z, args):
             plant_, _, _, u_held, _, S = args
             return plant_.dynamics(t, z * S, u_held) / S
 
-        def scale(y):
-            return y / S_p
+        return zfield, (lambda y: y / S_p), (lambda z: (z * S_p, None)), S_p
+    pack = packing(plant, controller, reference, scaled)
 
-        def unscale(z):
-            return z * S_p, None
+    def zfield(t, z, args):
+        S = args[-1]
+        dy = _interval_field(t, pack.unravel(z * S), args[:-1])
+        return ravel_pytree(dy)[0] / S
 
-        S_all = S_p
-    else:
-        pack = packing(plant, controller, reference, solver.scaled)
+    return zfield, pack.scale, pack.unscale, pack.S
 
-        def zfield(t, z, args):
-            S = args[-1]
-            dy = _interval_field(t, pack.unravel(z * S), args[:-1])
-            return ravel_pytree(dy)[0] / S
 
-        scale, unscale, S_all = pack.scale, pack.unscale, pack.S
+def _divergence_event(p, bounds):
+    """The `diffrax.Event` that stops an interval solve on divergence (None: bounds off)."""
+    if not bounds.enabled:
+        return None
 
+    def cond_fn(t, z, args, **kwargs):
+        plant_, _, ref_, _, _, S = args
+        xp_ = z[:p] * S[:p]
+        e_ = plant_.to_strict_feedback(xp_)[0] - ref_(t)[0]
+        return plant_.diverged(xp_) | ~jnp.all(jnp.isfinite(z)) | ~(jnp.abs(e_) <= bounds.error_bound)
+
+    return diffrax.Event(cond_fn)
+
+
+def _error_at(p):
     def err_fn(t, z, args):
         plant_, _, ref_, _, _, S = args
         return plant_.to_strict_feedback(z[:p] * S[:p])[0] - ref_(t)[0]
 
-    event = None
-    if bounds.enabled:
-        def cond_fn(t, z, args, **kwargs):
-            plant_, _, ref_, _, _, S = args
-            xp_ = z[:p] * S[:p]
-            e_ = plant_.to_strict_feedback(xp_)[0] - ref_(t)[0]
-            return plant_.diverged(xp_) | ~jnp.all(jnp.isfinite(z)) | ~(jnp.abs(e_) <= bounds.error_bound)
+    return err_fn
 
-        event = diffrax.Event(cond_fn)
 
-    def body(carry, inp):
-        xp, cs, dt_guess, code = carry
-        k, wk = inp
-        live = k < n_live
-        ta = jnp.minimum(k * Tk, t1)
-        tb = jnp.minimum((k + 1) * Tk, t1)
-        y_meas = sensor.measure(xp[0], wk)
-        x_meas = xp.at[0].set(y_meas)
-        if is_digital:
-            u, cs_step = digital.step(cs, y_meas if digital.output_only else x_meas, k)
-            u_app = u if digital.delay == 0 else cs["u_applied"]
-            ctrl_state = cs["controller"]
-        else:
-            u, _ = controller(ta, x_meas, cs, plant, reference)
-            u_app = u
-            ctrl_state = cs
-        e = plant.to_strict_feedback(xp)[0] - reference(ta)[0]
-        bad = plant.diverged(xp) | ~tree_finite(cs) | ~jnp.isfinite(u)
-        if bounds.enabled:
-            bad = bad | ~(jnp.abs(e) <= bounds.error_bound) | ~(jnp.abs(u) <= bounds.u_bound)
-        code = jnp.where((code == 0) & bad & live, 1, code)
-        alive = (code == 0) & live
-        u_safe = jnp.where(alive, u_app, 0.0)
-        t0 = jnp.where(alive, ta, tb)  # a failed run: zero-length solves from here on
-        ts_save = t0 + (tb - t0) * frac
-        if fixed_sub:
-            dt0 = (tb - ta) / fixed_sub
-        else:
-            dt0 = jnp.clip(dt_guess, 1e-12, jnp.maximum(tb - ta, 1e-12))
-        y0 = scale(xp) if is_digital else scale((xp, cs))
-        sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(zfield), dsolver, t0=t0, t1=tb, dt0=dt0, y0=y0,
-            args=(plant, controller, reference, u_safe, x_meas, S_all),
-            saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=err_fn), diffrax.SubSaveAt(t1=True)]),
-            stepsize_controller=ctrl, max_steps=max_steps, throw=False, event=event,
-        )
-        scode = result_code(sol.result)
-        xp_new, cs_new = unscale(sol.ys[1][-1])
-        if is_digital:
-            cs_new = cs_step
-        ok_int = alive & (scode == 0)
-        code = jnp.where(alive & (scode != 0), scode, code)
-        xp_next = jnp.where(ok_int, xp_new, xp)
-        cs_next = jax.tree_util.tree_map(lambda a, b: jnp.where(ok_int, a, b), cs_new, cs)
-        nacc = sol.stats["num_accepted_steps"]
-        dt_next = jnp.where(ok_int & (nacc > 0), (tb - ta) / jnp.maximum(nacc, 1), dt_guess)
-        e_out = jnp.where(ok_int, sol.ys[0], jnp.nan)
-        u_out = jnp.where(ok_int, jnp.full((M,), u_app), jnp.nan)
-        out = (e_out, u_out, sol.stats["num_steps"])
-        if save_samples:
-            out = out + ((ta, xp, y_meas, u, u_app, ctrl_state),)
-        return (xp_next, cs_next, dt_next, code), out
+def _controller_at_sample(loop: _Loop, xp, cs, k, wk):
+    """Measure at `t_k`, run the controller: `(u computed, controller's next state or None,
+    u applied, the controller's own state, y_meas, x_meas, t_k)`."""
+    ta = jnp.minimum(k * loop.Tk, loop.t1)
+    y_meas = loop.sensor.measure(xp[0], wk)
+    x_meas = xp.at[0].set(y_meas)
+    if loop.is_digital:
+        d = loop.digital
+        u, cs_step = d.step(cs, y_meas if d.output_only else x_meas, k)
+        return u, cs_step, (u if d.delay == 0 else cs["u_applied"]), cs["controller"], y_meas, x_meas, ta
+    u, _ = loop.controller(ta, x_meas, cs, loop.plant, loop.reference)
+    return u, None, u, cs, y_meas, x_meas, ta
 
-    xp0 = plant.initial_state()
-    cs0 = digital.init() if is_digital else controller.init(plant, reference)
-    carry0 = (xp0, cs0, jnp.asarray(float(solver.dt)), jnp.asarray(0))
-    (_, _, _, code), outs = jax.lax.scan(body, carry0, (ks, w))
-    e_int, u_int, steps = outs[0], outs[1], outs[2]
-    e0 = plant.to_strict_feedback(xp0)[0] - reference(0.0)[0]
-    u0 = u_int[0, 0]
-    ta = jnp.minimum(ks * Tk, t1)
-    tb = jnp.minimum((ks + 1) * Tk, t1)
-    ts_grid = jnp.concatenate([jnp.zeros(1), (ta[:, None] + (tb - ta)[:, None] * frac[None, :]).ravel()])
-    em = jnp.stack([jnp.concatenate([e0[None], e_int.ravel()]), jnp.concatenate([u0[None], u_int.ravel()])], axis=1)
-    samples = None
-    if save_samples:
-        tk, xk, yk, uk, uak, ck = outs[3]
-        samples = {"t": tk, "x": xk, "y_meas": yk, "u": uk, "u_applied": uak, "controller_state": ck}
-    return ts_grid, em, code, jnp.sum(steps), samples
+
+def _sample_failed(loop: _Loop, xp, cs, u, ta):
+    """Divergence checked at the sample (valid region, finite, error and input bounds)."""
+    e = loop.plant.to_strict_feedback(xp)[0] - loop.reference(ta)[0]
+    bad = loop.plant.diverged(xp) | ~tree_finite(cs) | ~jnp.isfinite(u)
+    if loop.bounds.enabled:
+        bad = bad | ~(jnp.abs(e) <= loop.bounds.error_bound) | ~(jnp.abs(u) <= loop.bounds.u_bound)
+    return bad
+
+
+def _solve_interval(loop: _Loop, xp, cs, u_safe, x_meas, t0, tb, ta, dt_guess):
+    """One diffrax solve over `[t0, tb]` under the held input (zero-length for a failed run)."""
+    if loop.fixed_sub:
+        dt0 = (tb - ta) / loop.fixed_sub
+    else:
+        dt0 = jnp.clip(dt_guess, 1e-12, jnp.maximum(tb - ta, 1e-12))
+    y0 = loop.scale(xp) if loop.is_digital else loop.scale((xp, cs))
+    ts_save = t0 + (tb - t0) * loop.frac
+    return diffrax.diffeqsolve(
+        diffrax.ODETerm(loop.zfield), loop.dsolver, t0=t0, t1=tb, dt0=dt0, y0=y0,
+        args=(loop.plant, loop.controller, loop.reference, u_safe, x_meas, loop.S),
+        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=_error_at(loop.p)), diffrax.SubSaveAt(t1=True)]),
+        stepsize_controller=loop.step_ctrl, max_steps=loop.max_steps, throw=False, event=loop.event,
+    )
+
+
+def _sample(loop: _Loop, carry, inp):
+    """One sample of the scan: the controller at `t_k`, then the interval `[t_k, t_{k+1}]`."""
+    xp, cs, dt_guess, code = carry
+    k, wk = inp
+    live = k < loop.n_live
+    tb = jnp.minimum((k + 1) * loop.Tk, loop.t1)
+    u, cs_step, u_app, ctrl_state, y_meas, x_meas, ta = _controller_at_sample(loop, xp, cs, k, wk)
+    code = jnp.where((code == 0) & _sample_failed(loop, xp, cs, u, ta) & live, 1, code)
+    alive = (code == 0) & live
+    t0 = jnp.where(alive, ta, tb)  # a failed run: zero-length solves from here on
+    sol = _solve_interval(loop, xp, cs, jnp.where(alive, u_app, 0.0), x_meas, t0, tb, ta, dt_guess)
+    scode = result_code(sol.result)
+    xp_new, cs_new = loop.unscale(sol.ys[1][-1])
+    if loop.is_digital:
+        cs_new = cs_step
+    ok_int = alive & (scode == 0)
+    code = jnp.where(alive & (scode != 0), scode, code)
+    xp_next = jnp.where(ok_int, xp_new, xp)
+    cs_next = jax.tree_util.tree_map(lambda a, b: jnp.where(ok_int, a, b), cs_new, cs)
+    nacc = sol.stats["num_accepted_steps"]
+    dt_next = jnp.where(ok_int & (nacc > 0), (tb - ta) / jnp.maximum(nacc, 1), dt_guess)
+    e_out = jnp.where(ok_int, sol.ys[0], jnp.nan)
+    u_out = jnp.where(ok_int, jnp.full((loop.M,), u_app), jnp.nan)
+    out = (e_out, u_out, sol.stats["num_steps"])
+    if loop.save_samples:
+        out = out + ((ta, xp, y_meas, u, u_app, ctrl_state),)
+    return (xp_next, cs_next, dt_next, code), out
+
+
+def _metric_signals(loop: _Loop, xp0, ks, e_int, u_int):
+    """`(ts_grid, em)`: `t = 0` plus the interval points, error and applied `u` on them."""
+    e0 = loop.plant.to_strict_feedback(xp0)[0] - loop.reference(0.0)[0]
+    ta = jnp.minimum(ks * loop.Tk, loop.t1)
+    tb = jnp.minimum((ks + 1) * loop.Tk, loop.t1)
+    ts_grid = jnp.concatenate([jnp.zeros(1), (ta[:, None] + (tb - ta)[:, None] * loop.frac[None, :]).ravel()])
+    em = jnp.stack([jnp.concatenate([e0[None], e_int.ravel()]), jnp.concatenate([u_int[0, :1], u_int.ravel()])],
+                   axis=1)
+    return ts_grid, em
 
 
 def sampled_metrics(plant, controller, reference, t1, Ts, noise, seed, *, options=DEFAULT_OPTIONS,

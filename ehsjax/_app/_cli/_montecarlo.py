@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import math
-
-from ..._batch._montecarlo import MC_PARAMETERS, check_montecarlo, montecarlo, parameter_box
+from ..._batch._box import parameter_box
+from ..._batch._montecarlo import MC_PARAMETERS, montecarlo
+from ..._core._validate import check_spread
 from .._io import atomic_write, check_output_path, write_figure, write_json
 from .._progress import progress_bar
 from .._tables import format_montecarlo
@@ -24,6 +24,7 @@ from ._common import (
     options_from,
     setup,
 )
+from ._sample_rate import add_sampled_loop, sampled_loop_from, sampled_text
 
 HELP = "robustness: plant parameters uniform in +-spread, batched runs, quantiles"
 
@@ -43,6 +44,7 @@ def add_arguments(p):
     p.add_argument("--out", required=True, help="FILE.npz (per-sample parameters, metrics, result codes, meta)")
     p.add_argument("--plot", default=None, help="histogram PNG")
     p.add_argument("--json", default=None, help="the summary table as JSON")
+    add_sampled_loop(p)
     add_yes(p)
 
 
@@ -54,10 +56,8 @@ def run(args) -> int:
         check_output_path(args.plot, ".png", "--plot")
     if args.json is not None:
         check_output_path(args.json, ".json", "--json")
-    check_count(args.samples, "--samples")
-    if not (math.isfinite(args.spread) and 0.0 < args.spread < 1.0):
-        raise CLIError(f"--spread must be in (0, 1) (a relative half-width: 0.2 = +-20%); got {args.spread!r}")
-    samples, spread = check_montecarlo(args.samples, args.spread)
+    samples = check_count(args.samples, "--samples")
+    spread = check_spread(args.spread, "--spread")
     check_seed(args.seed)
     check_count(args.chunk_size, "--chunk-size")
     t1 = check_t1(args.t1)
@@ -70,6 +70,7 @@ def run(args) -> int:
     names = tuple(plant.uncertain_parameters()) if names is None else names
     options = options_from(args)
     options.check(t1)
+    sampled, options = sampled_loop_from(args, plant, controller, ref, t1, options)
     known = plant.parameter_names()
     unknown = [n for n in names if n not in known]
     if unknown:
@@ -87,15 +88,18 @@ def run(args) -> int:
           f"+-{100 * spread:g}% uniform on {list(names)}, seed {args.seed}, t1 = {t1:g} s")
     folder = checkpoint_for(args)
     mc = montecarlo(plant, controller, samples, spread, args.seed, t1, reference=ref, names=names,
-                    options=options_from(args), chunk_size=args.chunk_size,
-                    progress=progress_bar("montecarlo"), checkpoint=folder, resume=args.resume)
+                    options=options, chunk_size=args.chunk_size,
+                    progress=progress_bar("montecarlo"), checkpoint=folder, resume=args.resume, sampled=sampled)
     mc.sweep.meta.update(preset=args.preset, controller_preset=args.controller)
     atomic_write(args.out, mc.save, ".npz")
     finish_checkpoint(folder)
     print(format_montecarlo(mc.table, plant.output_unit()))
     m = mc.sweep.meta
-    print(f"(solver {m['solver']}; steady window {m['steady_window']}; metrics on a {m['metric_dt']:g} s grid; "
+    grid = m.get("metric_grid") or f"a {m['metric_dt']:g} s grid"
+    print(f"(solver {m['solver']}; steady window {m['steady_window']}; metrics on {grid}; "
           f"{m['wall_time_s']:.1f} s wall incl. compile)")
+    if m.get("sampled_loop"):
+        print(f"(every plant: {sampled_text(m['sampled_loop'])})")
     if args.plot:
         from .._plot import fig_montecarlo
 
@@ -103,7 +107,7 @@ def run(args) -> int:
         print(f"wrote {args.plot}")
     if args.json:
         doc = {"table": mc.table, "spread": spread, "seed": args.seed, "t1": t1, "controller": args.controller,
-               "preset": args.preset, "box": m["montecarlo_box"]}
+               "preset": args.preset, "box": m["montecarlo_box"], "sampled_loop": m.get("sampled_loop")}
         write_json(args.json, doc)
         print(f"wrote {args.json}")
     print(f"wrote {args.out}")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 
 import numpy as np
@@ -64,6 +65,88 @@ def _bits(text):
     return out
 
 
+# ---- the sampled-loop flags of the single-loop commands (sweep, montecarlo) ----------------
+# One dialect with this command: --bits, --y-range and --interval-steps mean the same here;
+# --method and --delay are the one-value forms of --methods and --delays.
+SAMPLED_FLAGS = ("--method", "--delay", "--bits", "--y-range", "--noise", "--noise-model", "--noise-seed",
+                 "--u-limit", "--interval-steps")
+
+
+def add_sampled_loop(p) -> None:
+    """The digital sampled loop's flags (off unless `--sample-period` is given)."""
+    g = p.add_argument_group("digital sampled loop (every run is the DigitalController step of "
+                             "ehsjax.discretize with a zero-order hold on u; off unless --sample-period is given)")
+    g.add_argument("--sample-period", type=float, default=None, help="Ts [s] of the digital loop (0 < Ts <= --t1)")
+    g.add_argument("--method", default=None, help="discretisation: euler or zoh (default euler)")
+    g.add_argument("--delay", type=int, default=None, help="computation delay, samples: 0 or 1 (default 0)")
+    g.add_argument("--bits", default=None, help="position-sensor bits 1..32, or none: exact y (default none)")
+    g.add_argument("--y-range", default=None, help="LO,HI of the quantiser, in the output's unit (default the "
+                                                   "plant's output range, for the EHS the stroke 0,L)")
+    g.add_argument("--noise", type=float, default=None, help="measurement noise on y: bound (uniform) or standard "
+                                                             "deviation (gaussian), in the output's unit (default 0)")
+    g.add_argument("--noise-model", default=None, help="uniform or gaussian (default uniform)")
+    g.add_argument("--noise-seed", type=int, default=None, help="seed of the noise sequence (default 0)")
+    g.add_argument("--u-limit", type=float, default=None, help="input clip |u_k| <= U, in the input's unit "
+                                                               "(default none)")
+    g.add_argument("--interval-steps", type=int, default=None,
+                   help="solver step budget per sample interval (exhausted: code 2; default ceil(2.5e6 Ts) + 2000)")
+
+
+def sampled_loop_from(args, plant, controller, reference, t1, options):
+    """`(SampledLoop or None, options)` from the flags, every value checked before anything
+    is computed (a CLIError or ValueError naming the flag and the value)."""
+    from ..._loop._sampled_loop import SampledLoop
+
+    given = [f for f in SAMPLED_FLAGS if getattr(args, f[2:].replace("-", "_")) is not None]
+    if args.sample_period is None:
+        if given:
+            raise CLIError(f"{given[0]} sets the digital sampled loop: give --sample-period TS too")
+        return None, options
+    if not (math.isfinite(args.sample_period) and 0 < args.sample_period <= t1):
+        raise CLIError(f"--sample-period must be in (0, --t1={t1:g}] s; got {args.sample_period!r}")
+    bits = None if args.bits is None else _bits(args.bits)
+    if bits is not None and len(bits) != 1:
+        raise CLIError(f"--bits takes one value here (1..32 or none); got {args.bits!r}")
+    bits = None if bits is None else bits[0]
+    y_range = None
+    if args.y_range is not None:
+        y_range = tuple(_floats(args.y_range, "--y-range"))
+        if len(y_range) != 2:
+            raise CLIError(f"--y-range must be LO,HI; got {args.y_range!r}")
+        if bits is None:
+            raise CLIError(f"--y-range {args.y_range} is the quantiser's range: give --bits too")
+    if args.interval_steps is not None:
+        if args.interval_steps < 1:
+            raise CLIError(f"--interval-steps must be >= 1; got {args.interval_steps}")
+        options = dataclasses.replace(options, solver=dataclasses.replace(options.solver,
+                                                                          max_steps=int(args.interval_steps)))
+    noise = 0.0 if args.noise is None else args.noise
+    if not (math.isfinite(noise) and noise >= 0):
+        raise CLIError(f"--noise must be finite and >= 0; got {noise!r}")
+    u_limit = args.u_limit
+    if u_limit is not None and not u_limit > 0:
+        raise CLIError(f"--u-limit must be > 0; got {u_limit!r}")
+    seed = 0 if args.noise_seed is None else args.noise_seed
+    if not 0 <= seed < 2**32:
+        raise CLIError(f"--noise-seed must be an integer in [0, 2**32); got {seed}")
+    loop = SampledLoop(Ts=float(args.sample_period), method="euler" if args.method is None else args.method,
+                       delay=0 if args.delay is None else args.delay, bits=bits, y_range=y_range, noise=float(noise),
+                       noise_model="uniform" if args.noise_model is None else args.noise_model, seed=int(seed),
+                       u_limit=u_limit)
+    try:
+        return loop.checked(plant, controller, reference, t1), options
+    except ValueError as e:
+        raise CLIError(f"the digital sampled loop (--sample-period and its flags): {e}") from None
+
+
+def sampled_text(d: dict) -> str:
+    """One line from a `SampledLoop.describe()` record: which digital loop was run."""
+    q = "exact y" if d["bits"] is None else f"{d['bits']}-bit y over {d['y_range']}"
+    return (f"digital sampled loop at Ts = {d['Ts']:g} s ({d['rate_hz']:g} Hz), {d['method']}, delay "
+            f"{d['delay_samples']}, {q}, noise {d['noise']:g} ({d['noise_model']}, seed {d['seed']}), u limit "
+            f"{d['u_limit']}")
+
+
 def run(args) -> int:
     if not args.json:
         raise CLIError("--out FILE.json is required (where the sample-rate result is written)")
@@ -83,8 +166,6 @@ def run(args) -> int:
         raise CLIError(f"--interval-steps must be >= 1; got {args.interval_steps}")
     if not (args.u_bound > 0 and math.isfinite(args.u_bound)):
         raise CLIError(f"--u-bound must be finite and > 0; got {args.u_bound}")
-    import dataclasses
-
     solver = dataclasses.replace(DEFAULT_OPTIONS.solver, max_steps=int(args.interval_steps))
     options = dataclasses.replace(DEFAULT_OPTIONS, solver=solver, bounds=Bounds(u_bound=float(args.u_bound)))
     plant = make_plant("ehs", args.preset)

@@ -28,6 +28,7 @@ from ._common import (
     options_from,
     setup,
 )
+from ._sample_rate import add_sampled_loop, sampled_loop_from, sampled_text
 
 HELP = "batched gain / parameter sweep in one compiled call"
 
@@ -47,6 +48,7 @@ def add_arguments(p):
     p.add_argument("--top", type=int, default=5, help="rows of the ranked table")
     p.add_argument("--out", required=True, help="FILE.npz: parameters, metrics, result codes, meta (ehsjax.load)")
     p.add_argument("--plot", default=None, help="heatmap PNG (first two parameters)")
+    add_sampled_loop(p)
     add_yes(p)
 
 
@@ -100,9 +102,12 @@ def _report(res, names, args):
     if res.margins:
         print("(72) margins per configuration saved as margin_* arrays")
     m = res.meta
-    print(f"(solver {m['solver']}; t1={m['t1']:g} s; steady window {m['steady_window']}; metrics on a "
-          f"{m['metric_dt']:g} s grid; chunks of {m['chunk_size']} on {len(m['devices'])} device(s); "
-          f"{m['wall_time_s']:.1f} s wall incl. compile)")
+    grid = m.get("metric_grid") or f"a {m['metric_dt']:g} s grid"
+    print(f"(solver {m['solver']}; t1={m['t1']:g} s; steady window {m['steady_window']}; metrics on {grid}; "
+          f"chunks of {m['chunk_size']} on {len(m['devices'])} device(s); {m['wall_time_s']:.1f} s wall incl. compile)")
+    if res.meta.get("sampled_loop"):
+        s = res.meta["sampled_loop"]
+        print(f"(every configuration: {sampled_text(s)}, at most {s['interval_max_steps']} solver steps per interval)")
 
 
 def run(args) -> int:
@@ -122,13 +127,14 @@ def run(args) -> int:
     plant, controller, ref = setup(args)
     options = options_from(args)
     options.check(t1)
+    sampled, options = sampled_loop_from(args, plant, controller, ref, t1, options)
     names, n, make_values = _params(args, plant, controller)
     check_memory(t1, options, batch=min(args.chunk_size, n), what="--t1", fix="shorten --t1 or lower --chunk-size")
     check_run_time(args, args.controller, n, t1, "sweep")
     folder = checkpoint_for(args)
     params = make_values()
     res = sweep(plant, controller, params, ref, t1, options=options, chunk_size=args.chunk_size,
-                progress=progress_bar("sweep"), checkpoint=folder, resume=args.resume)
+                progress=progress_bar("sweep"), checkpoint=folder, resume=args.resume, sampled=sampled)
     res.meta["preset"] = args.preset
     atomic_write(args.out, res.save, ".npz")
     finish_checkpoint(folder)
