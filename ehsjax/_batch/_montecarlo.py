@@ -68,10 +68,11 @@ def summarise(res: SweepResult) -> dict:
 def montecarlo(plant, controller, samples: int, spread: float = 0.2, seed: int = 0, t1: float = 3.0, *,
                reference=None, names=None, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64,
                progress=None, checkpoint=None, resume: bool = False, sampled=None) -> MonteCarloResult:
-    """Draw `samples` plants with `names` uniform in `+-spread` around `plant`'s
-    values, run them all with `controller` (one batched `ehsjax.sweep`), and
-    summarise: fraction stable and quantiles `QUANTILES` of the steady maximum and
-    RMS errors over the stable samples (steady window `[2, t1]`, or `[t1/2, t1]`).
+    """Draw `samples` plants with `names` uniform in `+-spread` (in (0, 1)) around
+    `plant`'s values (`parameter_box`), run them all with `controller` (one batched
+    `ehsjax.sweep`), and summarise: fraction stable and quantiles `QUANTILES` of the
+    steady maximum and RMS errors over the stable samples (steady window `[2, t1]`, or
+    `[t1/2, t1]`).
     `names` default: `plant.uncertain_parameters()` (`MC_PARAMETERS` for the EHS).
     `sampled` (an `ehsjax.SampledLoop`): every sample runs that digital sampled loop
     (as `ehsjax.sweep(..., sampled=)` does; `sweep.meta["sampled_loop"]` records it)."""

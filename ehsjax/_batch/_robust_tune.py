@@ -28,15 +28,17 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._certificate import margins_of
+from .._core._json import strict_json
 from .._core._result import Result
 from .._core._validate import check_integer, check_real
 from .._loop._continuous import rollout
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
 from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
+from ._box import box_addresses
 from ._falsify import surrogate_margins
 from ._params import configure, random_samples
-from ._scenario import SCENARIO_PARAMETERS, box_addresses, scenario_box, scenario_certificate, strict_json
+from ._scenario import SCENARIO_PARAMETERS, scenario_box, scenario_certificate
 from ._spec import Spec
 from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, check_weights
 from ._tuning_setup import (

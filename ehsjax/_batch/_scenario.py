@@ -176,30 +176,18 @@ def check_scenario_inputs(plant, controller, spec, epsilon, beta, n_samples, see
     return epsilon, beta, n_samples, seed, box
 
 
-def scenario_certificate(
-    plant,
-    controller,
-    spec: Spec,
-    *,
-    n_samples: int | None = None,
-    epsilon: float,
-    beta: float,
-    spread: float = 0.2,
-    params=None,
-    box: dict | None = None,
-    seed: int = 0,
-    reference=None,
-    t1: float = 2.0,
-    options: Options = DEFAULT_OPTIONS,
-    chunk_size: int = 64,
-    progress=None,
+def scenario_certificate(plant, controller, spec: Spec, *, n_samples: int | None = None, epsilon: float, beta: float,
+                         spread: float = 0.2, params=None, box: dict | None = None, seed: int = 0, reference=None,
+                         t1: float = 2.0, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, progress=None,
 ) -> ScenarioCertificate:
     """A scenario certificate of `spec` for the fixed `controller` over a box of plants.
 
     **Arguments:**
 
-    - `plant`: the nominal plant; the box is `+-spread` (relative) around its values
-      of `params`, with `box = {name: (lo, hi)}` overrides.
+    - `plant`: the nominal plant; the box is `+-spread` (relative, in (0, 1)) around
+      its values of `params` (default `SCENARIO_PARAMETERS` on the EHS models, else
+      the plant's `uncertain_parameters()`), with `box = {name: (lo, hi)}` overrides
+      (`ehsjax._batch._box.parameter_box`).
     - `controller`: the fixed design (it keeps its nominal model: a sampled plant is
       a mismatched plant, as in `ehsjax.montecarlo`).
     - `spec`: an [`ehsjax.Spec`][].
@@ -211,7 +199,7 @@ def scenario_certificate(
     - `reference`, `t1`, `options`, `chunk_size`, `progress`: as for `ehsjax.sweep`
       (steady window `[2, t1]`, or `[t1/2, t1]` for `t1 <= 2`).
 
-    Bad input (`epsilon`, `beta` outside (0, 1), `lo > hi`, a name that is not a
+    Bad input (`epsilon`, `beta` or `spread` outside (0, 1), `lo > hi`, a name that is not a
     plant parameter, a box corner the plant rejects, a bad seed or `N`) raises
     `ValueError` before anything runs.
 

@@ -15,8 +15,10 @@ from typing import Any, NamedTuple
 import jax.numpy as jnp
 import numpy as np
 
+from .._core._json import json_ready
 from .._core._observer import observer_matrix
 from .._core._result import Result
+from .._core._validate import check_real
 from ._best_q import search_observer_q
 from ._conditions import Margins, _design, _iota_value, checked_margins
 from ._lemma3 import lemma3_report
@@ -24,30 +26,6 @@ from ._lemma3 import lemma3_report
 # --------------------------------------------------------------------------------------
 # The result
 # --------------------------------------------------------------------------------------
-
-
-def _jf(x):
-    """JSON-ready float: non-finite -> None."""
-    if x is None:
-        return None
-    x = float(x)
-    return x if math.isfinite(x) else None
-
-
-def _jsonify(x):
-    if isinstance(x, dict):
-        return {k: _jsonify(v) for k, v in x.items()}
-    if isinstance(x, list | tuple):
-        return [_jsonify(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _jsonify(x.tolist())
-    if isinstance(x, bool | np.bool_):
-        return bool(x)
-    if isinstance(x, int | np.integer):
-        return int(x)
-    if isinstance(x, float | np.floating):
-        return _jf(x)
-    return x
 
 
 @dataclasses.dataclass
@@ -80,32 +58,30 @@ class Certificate(Result):
     notes: dict
 
     def to_dict(self) -> dict[str, Any]:
-        return {
-            "hurwitz": bool(self.hurwitz),
-            "eigenvalues": [
-                [float(z.real), float(z.imag)] for z in np.asarray(self.eigenvalues)
-            ],
-            "conditions": _jsonify(self.conditions),
-            "observer_margin_identity_Q": _jf(self.observer_margin_identity_Q),
-            "observer_margin_best_Q": _jf(self.observer_margin_best_Q),
-            "best_Q": None
-            if self.best_Q is None
-            else _jsonify(np.asarray(self.best_Q)),
-            "observer_margin_upper_bound": _jf(self.observer_margin_upper_bound),
-            "sigma_cancels": _jsonify(self.sigma_cancels),
-            "Gamma1": _jf(self.Gamma1),
-            "Gamma2": _jf(self.Gamma2),
-            "C": _jf(self.C),
-            "Tc_bound": _jf(self.Tc_bound),
-            "W_bound": _jf(self.W_bound),
-            "rescaled": _jsonify(self.rescaled),
+        """Strict JSON values (`json_ready`): non-finite numbers as `None`, explained in `notes`."""
+        doc = {
+            "hurwitz": self.hurwitz,
+            "eigenvalues": [[float(z.real), float(z.imag)] for z in np.asarray(self.eigenvalues)],
+            "conditions": self.conditions,
+            "observer_margin_identity_Q": self.observer_margin_identity_Q,
+            "observer_margin_best_Q": self.observer_margin_best_Q,
+            "best_Q": self.best_Q,
+            "observer_margin_upper_bound": self.observer_margin_upper_bound,
+            "sigma_cancels": self.sigma_cancels,
+            "Gamma1": self.Gamma1,
+            "Gamma2": self.Gamma2,
+            "C": self.C,
+            "Tc_bound": self.Tc_bound,
+            "W_bound": self.W_bound,
+            "rescaled": self.rescaled,
             "assumptions": list(self.assumptions),
-            "all_hold": bool(self.all_hold),
-            "iota": float(self.iota),
-            "lambda0": float(self.lambda0),
-            "W0": float(self.W0),
-            "notes": _jsonify(self.notes),
+            "all_hold": self.all_hold,
+            "iota": self.iota,
+            "lambda0": self.lambda0,
+            "W0": self.W0,
+            "notes": self.notes,
         }
+        return json_ready(doc)[0]
 
 
 # --------------------------------------------------------------------------------------
@@ -158,9 +134,7 @@ def _order(kappa, plant) -> int:
 def _initial_W(W0) -> tuple[float, list[str]]:
     if W0 is None:
         return 1.0, ["ASSUMED W_n(t0) = 1 (placeholder; pass W0 for the actual initial value)"]
-    W0 = float(W0)
-    if not (math.isfinite(W0) and W0 >= 0):
-        raise ValueError(f"W0 must be finite and >= 0; got {W0}")
+    W0 = check_real("W0", W0, lo=0.0)
     return W0, []
 
 
@@ -172,9 +146,7 @@ def _read_inputs(controller, plant, lambda0, W0) -> tuple[_Inputs, list[str]]:
     iota = _iota_value(iota_pq)
     n = _order(g["kappa"], plant)
     g_bar = jnp.asarray(plant.g_bounds(), dtype=jnp.float64)
-    lambda0 = float(lambda0)
-    if not (0.0 < lambda0 < 1.0):
-        raise ValueError(f"lambda0 must be in (0, 1); got {lambda0}")
+    lambda0 = check_real("lambda0", lambda0, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     W0, assumptions = _initial_W(W0)
     return _Inputs(g, iota_pq, iota, n, g_bar, np.asarray(d.known), lambda0, W0), assumptions
 
