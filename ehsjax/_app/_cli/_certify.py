@@ -15,6 +15,7 @@ from ..._batch._scenario import (
 )
 from ..._batch._spec import Spec
 from ..._certificate import certify
+from ..._core._validate import check_real
 from ..._loop._options import check_horizon
 from .._certificate_table import format_certificate
 from .._inputs import load_json_object
@@ -93,8 +94,7 @@ def run(args) -> int:
     if extra:
         raise CLIError(f"{', '.join(extra)}: scenario option(s), not used without --scenario")
     lambda0 = 0.5 if args.lambda0 is None else args.lambda0
-    if not (0 < lambda0 < 1):
-        raise CLIError(f"--lambda0 must be in (0, 1); got {lambda0}")
+    check_real("--lambda0", lambda0, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     if args.json:
         check_output_path(args.json, ".json", "--out")
     plant, controller, _ = setup(args)
@@ -145,7 +145,7 @@ def _run_scenario(args) -> int:
         write_json(args.json, doc)
         print(f"wrote {args.json}")
     if args.plot:
-        from .._plot import fig_scenario
+        from .._study_figures import fig_scenario
 
         write_figure(args.plot, fig_scenario(cert))
         print(f"wrote {args.plot}")
@@ -220,7 +220,7 @@ def _report_falsification(args, fals, doc) -> None:
           f"in {c['random_rollouts']} rollouts, {c['random_wall_s_including_compile']:.0f} s")
     print("  worst found: " + ", ".join(f"{k} = {v:.4g}" for k, v in fw["params"].items()))
     if args.plot:
-        from .._plot import fig_falsification
+        from .._study_figures import fig_falsification
 
         write_figure(_falsification_plot_path(args.plot), fig_falsification(fals))
         print(f"wrote {_falsification_plot_path(args.plot)}")
