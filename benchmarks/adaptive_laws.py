@@ -14,6 +14,7 @@ import time
 
 import jax
 import numpy as np
+from _common import check_json_path, emit
 
 import ehsjax as ej
 
@@ -23,6 +24,7 @@ def main():
     ap.add_argument("--t1", type=float, default=3.0)
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
+    check_json_path(a.json)
     plant = ej.ehs_preset("paper")
     ref = ej.paper_reference()
     rows = []
@@ -54,8 +56,7 @@ def main():
         rows.append(row)
         print(json.dumps(row), flush=True)
     if a.json:
-        with open(a.json, "w") as fh:
-            json.dump({"rows": rows, "device": str(jax.devices()[0])}, fh, indent=2)
+        emit({"rows": rows, "device": str(jax.devices()[0])}, a.json, show=False)
 
 
 if __name__ == "__main__":

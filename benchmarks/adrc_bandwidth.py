@@ -21,10 +21,10 @@ proposed-revised run it is compared against. Wall times include compilation.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 
 import numpy as np
+from _common import check_json_path, emit
 
 import ehsjax as ej
 
@@ -42,6 +42,7 @@ def main(argv=None):
                     help="sweep chunk: small, so the slow, high-bandwidth members do not hold up the rest")
     ap.add_argument("--json", default=None)
     args = ap.parse_args(argv)
+    check_json_path(args.json)
 
     plant = ej.ehs_preset(args.preset)
     t0 = time.perf_counter()
@@ -89,11 +90,7 @@ def main(argv=None):
             "num_steps_per_config": res.meta.get("num_steps_per_config"),
             "solver": res.meta.get("solver"),
         }
-    text = json.dumps(out, indent=2, default=float)
-    if args.json:
-        with open(args.json, "w") as f:
-            f.write(text)
-    print(text)
+    emit(out, args.json)
 
 
 def _bisect(plant, adrc, settings, chosen, ratio, u_budget, args):

@@ -53,6 +53,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.signal
+from _common import check_json_path, emit
 
 import ehsjax as ej
 
@@ -64,7 +65,7 @@ SETTLE_TOLERANCES = (1e-3, 1e-4, 1e-5)  # m
 
 
 def _f(v):
-    """JSON-ready float (inf stays a float; json writes Infinity)."""
+    """A float for the record (inf stays a float; the JSON writer writes it as null, with a note)."""
     return None if v is None else float(v)
 
 
@@ -323,6 +324,7 @@ def main(argv=None):
     ap.add_argument("--no-pid", action="store_true")
     ap.add_argument("--preset", default="paper")
     args = ap.parse_args(argv)
+    check_json_path(args.json)
     cfg = dict(QUICK if args.quick else FULL)
     options = ej.Options()  # the default solver, bounds, 1e-4 s metric grid, windows
     plant = ej.ehs_preset(args.preset)
@@ -342,11 +344,7 @@ def main(argv=None):
     def dump():
         out["total_wall_s"] = time.perf_counter() - t_start
         out["load_average_now"] = list(os.getloadavg())
-        text = json.dumps(out, indent=2, default=float)
-        if args.json:
-            with open(args.json, "w") as fh:
-                fh.write(text)
-        return text
+        return emit(out, args.json, show=False)
 
     names = ("adrc", "proposed-revised") + (() if args.no_pid else ("pid",))
     designs = {n: ej.make_controller(n, plant) for n in names}

@@ -52,14 +52,11 @@ from pathlib import Path
 import jax
 import jax.monitoring
 import numpy as np
+import numpy_peer as peer
+from _common import LOOPS, SWEPT, emit, interleaved, log, machine_record, make_loop, median, sample_gains
 
 import ehsjax as ej
 from ehsjax.lowlevel import resolve, rollout_terms
-
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-import numpy_peer as peer  # noqa: E402
-from solver_choice import LOOPS, SWEPT, interleaved, log, machine_record, make_loop, median, sample_gains  # noqa: E402
 
 WITHIN = 1e-8  # m: accuracy every peer setting must reach against the tight reference
 PEER_METHODS = ("LSODA", "BDF", "Radau", "DOP853")
@@ -708,37 +705,14 @@ def table_markdown(out) -> str:
     return "\n".join(lines) + "\n"
 
 
-def strict(obj, where="", bad=None):
-    """A copy with non-finite floats as None (their paths in `bad`), so json.dumps(allow_nan=False) holds."""
-    bad = [] if bad is None else bad
-    if isinstance(obj, dict):
-        return {str(k): strict(v, f"{where}.{k}", bad) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [strict(v, f"{where}[{i}]", bad) for i, v in enumerate(obj)]
-    if isinstance(obj, np.ndarray):
-        return strict(obj.tolist(), where, bad)
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        if not math.isfinite(float(obj)):
-            bad.append(where)
-            return None
-        return float(obj)
-    return obj
+def strict(obj):
+    """`obj` as the strict JSON the benchmarks write (`_common.emit`), read back (for the log lines)."""
+    return json.loads(emit(obj, show=False))
 
 
 def write_json(path, out):
-    bad = []
-    clean = strict(out, "", bad)
-    if bad:
-        clean["non_finite_written_as_null"] = bad
-    text = json.dumps(clean, indent=2, allow_nan=False)
-    tmp = Path(str(path) + ".tmp")
-    tmp.write_text(text + "\n")
-    os.replace(tmp, path)
-    return text
+    """Write `out` to `path` as strict JSON, atomically (`_common.emit`); returns the text."""
+    return emit(out, path, show=False)
 
 
 # ---- summary -------------------------------------------------------------------------------
@@ -837,7 +811,7 @@ def main(argv=None):
                      "fresh_process_t1": fresh_t1, "peer_search_t1": search_t1, "peer_t1": peer_t1,
                      "peer_methods": methods, "peer_rtols": list(PEER_RTOLS), "peer_budget_s": a.peer_budget,
                      "peer_search_budget_s": a.peer_search_budget, "within_m": WITHIN, "seed": a.seed,
-                     "gains": "uniform +-20 % around each loop's defaults (solver_choice.SWEPT)",
+                     "gains": "uniform +-20 % around each loop's defaults (_common.SWEPT)",
                      "statistic": "median of the warm rounds; wall = perf_counter, cpu = process_time (all threads)"},
     }
     if table_t1:

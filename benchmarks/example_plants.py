@@ -29,15 +29,14 @@ The file is written atomically (a temporary file renamed over the target).
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import os
 import platform
 import sys
-import tempfile
 import time
 
 import numpy as np
+from _common import check_json_path, emit
 
 import ehsjax as ej
 
@@ -164,31 +163,13 @@ def run_plant(model: str, quick: bool) -> dict:
     }
 
 
-def write_json_atomic(path: str, doc: dict) -> None:
-    text = json.dumps(doc, indent=2, allow_nan=False) + "\n"
-    folder = os.path.dirname(os.path.abspath(path))
-    fd, tmp = tempfile.mkstemp(prefix=".example_plants.", suffix=".json.tmp", dir=folder)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--json", default=None, help="write the results here (strict JSON, atomically)")
     ap.add_argument("--quick", action="store_true", help="1 s horizons, for development (not results)")
     ap.add_argument("--plants", nargs="+", default=list(PLANTS), choices=PLANTS)
     a = ap.parse_args()
-    if a.json is not None and not a.json.endswith(".json"):
-        raise ValueError(f"--json must name a .json file; got {a.json!r}")
+    check_json_path(a.json)
     cmd = "python benchmarks/example_plants.py" + (" --quick" if a.quick else "") + (
         f" --json {a.json}" if a.json else "") + (f" --plants {' '.join(a.plants)}" if a.plants != list(PLANTS) else "")
     doc = {
@@ -217,13 +198,10 @@ def main() -> None:
     for model in a.plants:
         doc["plants"][model] = run_plant(model, a.quick)
         if a.json:  # after every plant, so an interrupted run keeps what it had
-            write_json_atomic(a.json, doc)
+            emit(doc, a.json, show=False)
     doc["machine"]["load_average_1_5_15_end"] = list(os.getloadavg())
     doc["total_wall_s"] = time.perf_counter() - t0
-    text = json.dumps(doc, indent=2, allow_nan=False)
-    if a.json:
-        write_json_atomic(a.json, doc)
-    print(text)
+    emit(doc, a.json)
 
 
 if __name__ == "__main__":

@@ -12,6 +12,8 @@ import os
 import subprocess
 import sys
 
+from _common import check_json_path, emit
+
 CHILD = r"""
 import json, time
 t0 = time.perf_counter()
@@ -35,6 +37,7 @@ def main() -> None:
     ap.add_argument("--json", default=None, help="write the measurement here")
     ap.add_argument("--repeats", type=int, default=2, help="fresh processes; the fastest is reported")
     a = ap.parse_args()
+    check_json_path(a.json)
     runs = []
     for _ in range(a.repeats):
         out = subprocess.run([sys.executable, "-c", CHILD], capture_output=True, text=True, check=True)
@@ -49,10 +52,7 @@ def main() -> None:
         "cpu_count": os.cpu_count(),
         "machine": "a shared CPU: other jobs ran at the same time (see the load average)",
     }
-    print(json.dumps(doc, indent=2))
-    if a.json:
-        with open(a.json, "w") as f:
-            f.write(json.dumps(doc, indent=2) + "\n")
+    emit(doc, a.json)
 
 
 if __name__ == "__main__":

@@ -9,13 +9,13 @@ agreement of the gradient with central finite differences (relative sensitivitie
 """
 
 import argparse
-import json
 import resource
 import time
 
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _common import check_json_path, emit
 
 import ehsjax as ej
 import ehsjax.lowlevel as lowlevel
@@ -28,6 +28,7 @@ def main():
     ap.add_argument("--controller", default="proposed-revised")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
+    check_json_path(a.json)
     plant = ej.ehs_preset("paper")
     c = ej.make_controller(a.controller, plant)
     names = list(ej.DEFAULT_TUNE_PARAMS)
@@ -81,10 +82,7 @@ def main():
         "all_finite": bool(np.all(np.isfinite(np.asarray(gr)))),
         "device": str(jax.devices()[0]),
     }
-    print(json.dumps(out, indent=2))
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=2)
+    emit(out, a.json)
 
 
 if __name__ == "__main__":

@@ -11,6 +11,7 @@ import platform
 import time
 
 import jax
+from _common import check_json_path, emit
 
 import ehsjax as ej
 
@@ -24,6 +25,7 @@ def main():
     ap.add_argument("--controllers", default="pid,bsc,proposed,proposed-revised")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
+    check_json_path(a.json)
     plant = ej.ehs_preset("paper")
     rows = []
     for name in a.controllers.split(","):
@@ -42,8 +44,7 @@ def main():
         print(json.dumps(row), flush=True)
     out = {"device": str(jax.devices()[0]), "machine": platform.processor() or platform.machine(), "rows": rows}
     if a.json:
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=2)
+        emit(out, a.json, show=False)
 
 
 if __name__ == "__main__":

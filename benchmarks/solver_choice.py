@@ -18,110 +18,19 @@ the reference and the fewest total warm wall-seconds over the loops (the choice 
 CPU seconds is printed beside it). The JSON (`--json`) records every setting, the
 machine and the versions.
 
-The helpers `LOOPS`, `make_loop`, `SWEPT`, `sample_gains`, `machine_record` and `interleaved` are shared with
-`closed_loop_cost.py`, `step_cost.py` and `sweep.py`.
+The loops, the timing and the JSON writer are the benchmarks' shared ones (`_common.py`).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
-import os
-import platform
 import sys
 import time
 
-import jax
 import numpy as np
+from _common import LOOPS, check_json_path, emit, interleaved, log, machine_record, make_loop, median
 
 import ehsjax as ej
-
-# loop name -> (plant preset, controller name)
-LOOPS = {
-    "pid": ("paper", "pid"),
-    "bsc": ("paper", "bsc"),
-    "proposed-revised": ("paper", "proposed-revised"),
-    "proposed-valve": ("valve", "proposed-valve"),
-}
-
-
-# gains a sweep varies per loop (+-20 % around the defaults in the benchmarks)
-SWEPT = {
-    "pid": ["Kp", "Ki", "Kd"],
-    "bsc": ["kappa1", "kappa2", "kappa3", "eta1", "eta2", "eta3"],
-    "proposed-revised": ["kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3"],
-    "proposed-valve": ["kappa1", "kappa2", "kappa3", "kappa4", "omega2", "omega3", "omega4", "gamma2", "gamma3",
-                       "gamma4"],
-}
-
-
-def sample_gains(controller, names, n: int, seed: int = 0, spread: float = 0.2) -> dict[str, np.ndarray]:
-    """`n` configurations with every named gain uniform in `+-spread` around its value, seeded."""
-    base = controller.gains()
-    rng = np.random.default_rng(seed)
-    return {k: float(base[k]) * rng.uniform(1.0 - spread, 1.0 + spread, size=n) for k in names}
-
-
-def make_loop(name: str):
-    """`(plant, controller, reference)` of one of `LOOPS`."""
-    preset, controller = LOOPS[name]
-    plant = ej.ehs_valve_preset() if preset == "valve" else ej.ehs_preset(preset)
-    return plant, ej.make_controller(controller, plant), ej.paper_reference()
-
-
-def machine_record() -> dict:
-    """Where and with what a benchmark ran."""
-    import diffrax
-    import equinox
-    import jaxlib
-    import scipy
-
-    try:
-        load = list(os.getloadavg())
-    except OSError:
-        load = None
-    return {
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "python": platform.python_version(),
-        "os_cpu_count": os.cpu_count(),
-        "jax_devices": [str(d) for d in jax.devices()],
-        "jax_backend": jax.default_backend(),
-        "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
-        "load_average_1_5_15_min_at_start": load,
-        "versions": {"ehsjax": ej.__version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
-                     "diffrax": diffrax.__version__,
-                     "equinox": equinox.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
-    }
-
-
-def log(*a):
-    print(*a, file=sys.stderr, flush=True)
-
-
-def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
-    """Call every zero-argument function once (the first call: compile + run), then
-    `repeat` rounds calling each in turn. Returns `{key: {"first_s", "wall_s": [...],
-    "cpu_s": [...], "out": last output}}` (wall: `perf_counter`, CPU: `process_time`)."""
-    res = {}
-    for k, f in fns.items():
-        t0 = time.perf_counter()
-        out = jax.block_until_ready(f())
-        res[k] = {"first_s": time.perf_counter() - t0, "wall_s": [], "cpu_s": [], "out": out}
-        log(f"  {label} {k}: first call {res[k]['first_s']:.2f} s")
-    for r in range(repeat):
-        for k, f in fns.items():
-            t0, c0 = time.perf_counter(), time.process_time()
-            out = jax.block_until_ready(f())
-            res[k]["wall_s"].append(time.perf_counter() - t0)
-            res[k]["cpu_s"].append(time.process_time() - c0)
-            res[k]["out"] = out
-        log(f"  {label} round {r + 1}/{repeat} done")
-    return res
-
-
-def median(v):
-    return float(np.median(v)) if len(v) else None
 
 
 def candidates(methods, tols) -> dict:
@@ -217,6 +126,7 @@ def main(argv=None):
                     help="auto: REFERENCE_SOLVER, Dopri8 1e-12 on the scaled states where it does not finish")
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
+    check_json_path(a.json)
     t1 = a.t1 if a.t1 is not None else (0.5 if a.quick else 2.0)
     methods = (a.methods or ("tsit5,dopri8" if a.quick else "tsit5,dopri5,dopri8")).split(",")
     tols = [float(x) for x in (a.tols or ("1e-8,1e-9" if a.quick else "1e-7,1e-8,3e-9,1e-9")).split(",")]
@@ -231,7 +141,8 @@ def main(argv=None):
         "machine": machine_record(),
         "settings": {"t1": t1, "loops": {n: LOOPS[n] for n in loops}, "candidates": {k: s.describe() for k, s in
                      cands.items()}, "reference": ej.REFERENCE_SOLVER.describe(),
-                     "reference_fallback": TIGHT_SCALED.describe(), "reference_rule": a.reference, "metric_dt": 1e-4,
+                     "reference_fallback": TIGHT_SCALED.describe(), "reference_rule": a.reference,
+                     "metric_dt": ej.DEFAULT_OPTIONS.metric_dt,
                      "within_m": a.within, "repeat": repeat, "current_default": ej.DEFAULT_SOLVER.describe(),
                      "timed_call": "ehsjax.simulate(plant, controller, reference, t1, options=Options(solver=...)) "
                                    "with the default save_dt 1e-3 s (what a user's call costs)",
@@ -251,11 +162,7 @@ def main(argv=None):
         "current_default": f"{ej.DEFAULT_SOLVER.method} {ej.DEFAULT_SOLVER.rtol:g}",
         "differs_from_current_default": (by_wall is not None and not by_wall["is_current_default"]),
     }
-    text = json.dumps(out, indent=2)
-    print(text)
-    if a.json:
-        with open(a.json, "w") as f:
-            f.write(text + "\n")
+    emit(out, a.json)
     print(f"recommendation: {out['recommendation']}", file=sys.stderr)
 
 

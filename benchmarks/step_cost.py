@@ -40,22 +40,29 @@ step (single) and per configuration-step (batch).
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-from pathlib import Path
 
 import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
+from _common import (
+    LOOPS,
+    SWEPT,
+    check_json_path,
+    emit,
+    interleaved,
+    log,
+    machine_record,
+    make_loop,
+    median,
+    sample_gains,
+)
 from jax.flatten_util import ravel_pytree
 
 import ehsjax as ej
 import ehsjax.lowlevel as lowlevel
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from solver_choice import LOOPS, SWEPT, interleaved, log, machine_record, make_loop, median, sample_gains  # noqa: E402
 
 SOLVERS = {"tsit5": diffrax.Tsit5, "dopri5": diffrax.Dopri5, "dopri8": diffrax.Dopri8}
 E_BOUND = 1.0  # m, as ehsjax.Bounds
@@ -257,6 +264,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
+    check_json_path(a.json)
     q = a.quick
     methods = (a.methods or ("dopri8" if q else "dopri8,tsit5")).split(",")
     n_single = a.steps or (4000 if q else 10000)
@@ -272,7 +280,7 @@ def main(argv=None):
         "machine": machine_record(),
         "settings": {"loop": a.loop, "plant_controller": LOOPS[a.loop], "dt": a.dt, "single_steps": n_single,
                      "batch": n_batch, "batch_steps": n_bsteps, "swept": names, "spread": 0.2, "seed": a.seed,
-                     "repeat": repeat, "metric_dt": 1e-4, "state": "flat z = y / S",
+                     "repeat": repeat, "metric_dt": ej.DEFAULT_OPTIONS.metric_dt, "state": "flat z = y / S",
                      "statistic": "median of the warm rounds, rows interleaved within each round"},
         "methods": {},
     }
@@ -298,11 +306,7 @@ def main(argv=None):
                        "simulate_steps": sim.stats["num_steps"]},
             "batch": {"rows": rows_b, "breakdown_us_per_configuration_step": bd_b},
         }
-    text = json.dumps(out, indent=2)
-    print(text)
-    if a.json:
-        with open(a.json, "w") as f:
-            f.write(text + "\n")
+    emit(out, a.json)
 
 
 if __name__ == "__main__":

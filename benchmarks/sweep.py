@@ -4,7 +4,7 @@
         [--chunk-sizes 64,256] [--devices all,1] [--repeat 2] [--check 4] [--peer-subset 2] [--json OUT]
 
 For `--n` configurations of one loop (gains uniform in `+-spread` around the
-defaults, seeded; the gains of `solver_choice.SWEPT`), on the default solver:
+defaults, seeded; the gains of `_common.SWEPT`), on the default solver:
 
 1. `ehsjax.sweep` with every chunk size x device set (`all`: chunks split over all
    local devices with `pmap`; `1`: the first device only), in the given order, and
@@ -27,19 +27,26 @@ closed-loop second against the scipy and compiled peers see `closed_loop_cost.py
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
-from pathlib import Path
 
 import jax
 import numpy as np
+import numpy_peer as peer
+from _common import (
+    LOOPS,
+    SWEPT,
+    check_json_path,
+    emit,
+    interleaved,
+    log,
+    machine_record,
+    make_loop,
+    median,
+    sample_gains,
+)
 
 import ehsjax as ej
-
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-import numpy_peer as peer  # noqa: E402
-from solver_choice import LOOPS, SWEPT, interleaved, log, machine_record, make_loop, median, sample_gains  # noqa: E402
 
 PILOT_T1 = 0.1  # s, the pilot horizon of `ehsjax.sweep(order="pilot")`
 
@@ -93,6 +100,7 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--json", default=None)
     a = ap.parse_args(argv)
+    check_json_path(a.json)
     q = a.quick
     n = a.n or (32 if q else 256)
     t1 = a.t1 or (0.5 if q else 2.0)
@@ -167,11 +175,7 @@ def main(argv=None):
         peers.append(rec)
         log(f"[peer] {rec}")
     out["simulate_vs_numpy_peer"] = peers
-    text = json.dumps(out, indent=2)
-    print(text)
-    if a.json:
-        with open(a.json, "w") as f:
-            f.write(text + "\n")
+    emit(out, a.json)
 
 
 if __name__ == "__main__":

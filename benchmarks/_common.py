@@ -1,0 +1,143 @@
+"""What the benchmark scripts share: the benchmark loops, the gains they sweep, the
+machine record, interleaved timing, and the one way they write their JSON.
+
+A script run as `python benchmarks/NAME.py` has `benchmarks/` on its import path, so
+`from _common import ...` needs no path set-up. Everything here uses the public
+`ehsjax` names only, as a user's script would.
+"""
+
+from __future__ import annotations
+
+import os
+import platform
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+import ehsjax as ej
+from ehsjax.app import write_json
+
+# loop name -> (plant preset, controller name)
+LOOPS = {
+    "pid": ("paper", "pid"),
+    "bsc": ("paper", "bsc"),
+    "proposed-revised": ("paper", "proposed-revised"),
+    "proposed-valve": ("valve", "proposed-valve"),
+}
+
+# gains a sweep varies per loop (+-20 % around the defaults in the benchmarks)
+SWEPT = {
+    "pid": ["Kp", "Ki", "Kd"],
+    "bsc": ["kappa1", "kappa2", "kappa3", "eta1", "eta2", "eta3"],
+    "proposed-revised": ["kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3"],
+    "proposed-valve": ["kappa1", "kappa2", "kappa3", "kappa4", "omega2", "omega3", "omega4", "gamma2", "gamma3",
+                       "gamma4"],
+}
+
+
+def sample_gains(controller, names, n: int, seed: int = 0, spread: float = 0.2) -> dict[str, np.ndarray]:
+    """`n` configurations with every named gain uniform in `+-spread` around its value, seeded."""
+    base = controller.gains()
+    rng = np.random.default_rng(seed)
+    return {k: float(base[k]) * rng.uniform(1.0 - spread, 1.0 + spread, size=n) for k in names}
+
+
+def make_loop(name: str):
+    """`(plant, controller, reference)` of one of `LOOPS`."""
+    preset, controller = LOOPS[name]
+    plant = ej.ehs_valve_preset() if preset == "valve" else ej.ehs_preset(preset)
+    return plant, ej.make_controller(controller, plant), ej.paper_reference()
+
+
+def machine_record() -> dict:
+    """Where and with what a benchmark ran."""
+    import diffrax
+    import equinox
+    import jaxlib
+    import scipy
+
+    try:
+        load = list(os.getloadavg())
+    except OSError:
+        load = None
+    return {
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "python": platform.python_version(),
+        "os_cpu_count": os.cpu_count(),
+        "jax_devices": [str(d) for d in jax.devices()],
+        "jax_backend": jax.default_backend(),
+        "XLA_FLAGS": os.environ.get("XLA_FLAGS", ""),
+        "load_average_1_5_15_min_at_start": load,
+        "versions": {"ehsjax": ej.__version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
+                     "diffrax": diffrax.__version__,
+                     "equinox": equinox.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
+    }
+
+
+def log(*a):
+    """Progress on stderr, so that stdout carries only the JSON."""
+    print(*a, file=sys.stderr, flush=True)
+
+
+def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
+    """Call every zero-argument function once (the first call: compile + run), then
+    `repeat` rounds calling each in turn. Returns `{key: {"first_s", "wall_s": [...],
+    "cpu_s": [...], "out": last output}}` (wall: `perf_counter`, CPU: `process_time`)."""
+    res = {}
+    for k, f in fns.items():
+        t0 = time.perf_counter()
+        out = jax.block_until_ready(f())
+        res[k] = {"first_s": time.perf_counter() - t0, "wall_s": [], "cpu_s": [], "out": out}
+        log(f"  {label} {k}: first call {res[k]['first_s']:.2f} s")
+    for r in range(repeat):
+        for k, f in fns.items():
+            t0, c0 = time.perf_counter(), time.process_time()
+            out = jax.block_until_ready(f())
+            res[k]["wall_s"].append(time.perf_counter() - t0)
+            res[k]["cpu_s"].append(time.process_time() - c0)
+            res[k]["out"] = out
+        log(f"  {label} round {r + 1}/{repeat} done")
+    return res
+
+
+def median(v):
+    return float(np.median(v)) if len(v) else None
+
+
+# ---- JSON ---------------------------------------------------------------------------------
+def check_json_path(path: str | None, flag: str = "--json") -> str | None:
+    """Refuse, before anything is measured, an output that is not a `.json` file in an
+    existing folder (`None` passes: nothing is written)."""
+    if path is None:
+        return None
+    p = Path(path)
+    if p.suffix != ".json":
+        raise SystemExit(f"{flag} must name a .json file; got {path!r}")
+    folder = p.parent if str(p.parent) else Path(".")
+    if not folder.is_dir():
+        raise SystemExit(f"{flag}: folder {str(folder)!r} does not exist")
+    return path
+
+
+def emit(doc: dict, path: str | None = None, *, show: bool = True) -> str:
+    """Write `doc` with `ehsjax.app.write_json` (strict JSON: a non-finite number is
+    written as null and a `notes` entry names its key; atomic) to `path`, or to a
+    temporary file when `path` is None; return the text written and, with `show`, print it
+    on stdout. Called after every section of a long run (`show=False`), an interrupted run
+    keeps what it had."""
+    if path is not None:
+        write_json(path, doc)
+        text = Path(path).read_text()
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp) / "out.json"
+            write_json(out, doc)
+            text = out.read_text()
+    if show:
+        print(text, flush=True)
+    return text
