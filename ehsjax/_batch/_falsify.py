@@ -165,8 +165,7 @@ def _initial_points(init, box, names, starts, seed, target):
 def falsify(plant, controller, spec: Spec, box: dict | None = None, *, init=None, target: str | None = None,
             params=None, spread: float = 0.2, starts: int = 4, steps: int = 10, learning_rate: float = 0.1,
             seed: int = 0, random_seed: int | None = None, random_baseline: bool = True, reference=None,
-            t1: float = 2.0, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, log=None,
-) -> FalsificationResult:
+            t1: float = 2.0, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, log=None) -> FalsificationResult:
     """Search the box for the plant with the smallest spec margin, by gradient.
 
     **Arguments:**

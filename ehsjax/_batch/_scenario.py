@@ -178,8 +178,8 @@ def check_scenario_inputs(plant, controller, spec, epsilon, beta, n_samples, see
 
 def scenario_certificate(plant, controller, spec: Spec, *, n_samples: int | None = None, epsilon: float, beta: float,
                          spread: float = 0.2, params=None, box: dict | None = None, seed: int = 0, reference=None,
-                         t1: float = 2.0, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, progress=None,
-) -> ScenarioCertificate:
+                         t1: float = 2.0, options: Options = DEFAULT_OPTIONS, chunk_size: int = 64,
+                         progress=None) -> ScenarioCertificate:
     """A scenario certificate of `spec` for the fixed `controller` over a box of plants.
 
     **Arguments:**
@@ -257,5 +257,6 @@ def _meta(sweep_meta, n, spread, box, reference) -> dict:
 
 
 def scenario_box(plant, params=None, spread: float = 0.2, box=None) -> dict[str, tuple[float, float]]:
-    """`parameter_box(plant, spread, params, box)`, in the argument order `tune_robust` calls it with."""
-    return parameter_box(plant, spread, params, box)
+    """The box of `check_scenario_inputs` (`parameter_box`, default names
+    `default_scenario_parameters`), in the argument order `tune_robust` calls it with."""
+    return parameter_box(plant, spread, default_scenario_parameters(plant) if params is None else params, box)
