@@ -9,18 +9,20 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._core._filter import command_filtered_backstepping
-from .._core._math import check_iota, parse_iota
-from .._core._validate import check_finite, check_positive
+from .._core._math import parse_iota
+from .._core._validate import check_positive
 from ._base import AbstractController
-
-
-def _vec(x, n, name):
-    a = jnp.asarray(x, dtype=jnp.float64)
-    if a.ndim == 0:
-        a = jnp.full((n,), a)
-    if a.shape != (n,):
-        raise ValueError(f"{name} must have {n} entries (one per step); got shape {a.shape}")
-    return a
+from ._recursion import (
+    check_filter_gains,
+    check_order,
+    check_step_gains,
+    filter_gains,
+    filter_init,
+    filter_linear_parts,
+    filter_scale,
+    step_gains,
+    vec,
+)
 
 
 class Backstepping(AbstractController):
@@ -66,25 +68,15 @@ class Backstepping(AbstractController):
         label: str = "bsc",
     ):
         self.label = str(label)
-        kappa = jnp.asarray(kappa, dtype=jnp.float64)
-        if kappa.ndim != 1 or kappa.shape[0] < 2:
-            raise ValueError(f"kappa must have one entry per step (n >= 2); got {kappa.shape}")
-        n = kappa.shape[0]
-        self.kappa = kappa
-        self.eta = _vec(eta, n, "eta")
-        self.tau = _vec(tau, n - 1, "tau (filter constants)")
-        self.vlimit = _vec(vlimit, n - 1, "vlimit")
-        self.z_eps = _vec(z_eps, n, "z_eps")
+        self.kappa, n = step_gains(kappa)
+        self.eta = vec(eta, n, "eta")
+        self.tau, self.vlimit, self.z_eps = filter_gains(n, tau, vlimit, z_eps)
         self.g_floor = jnp.asarray(g_floor, dtype=jnp.float64)
         self.iota_pq = parse_iota(iota)
 
     def __check_init__(self):
-        check_iota(*self.iota_pq)
-        check_finite("kappa", self.kappa)
-        check_positive("eta", self.eta, allow_zero=True)
-        check_positive("tau (command-filter constant)", self.tau)
-        check_positive("vlimit", self.vlimit, allow_inf=True)
-        check_positive("z_eps", self.z_eps)
+        check_step_gains(self)
+        check_filter_gains(self)
         check_positive("g_floor", self.g_floor)
 
     @property
@@ -97,23 +89,20 @@ class Backstepping(AbstractController):
         return p / q
 
     def init(self, plant, reference):
-        _check_order(self, plant)
-        n = self.order
-        return {"chi": jnp.zeros(n - 1), "zeta": jnp.zeros(n)}
+        check_order(self, plant)
+        return filter_init(self.order)
 
     def linear_parts(self, plant, reference) -> dict:
         """Command filters `-chi/tau` and compensation (38) `-kappa zeta +- g zeta`
         (true `g_1..g_{n-1}` at the initial state), for `ehsjax.discretize` (`zoh`)."""
         x0 = plant.initial_state()
         g = plant.true_terms(0.0, x0, 1.0)[1]
-        zeta = -jnp.diag(self.kappa) + jnp.diag(g[:-1], k=1) - jnp.diag(g[:-1], k=-1)
-        return {"chi": -jnp.diag(1.0 / self.tau), "zeta": zeta}
+        return filter_linear_parts(self.kappa, self.tau, g)
 
     def state_scale(self, plant, reference):
         """Filtered virtual controls `chi_k` like `x_{k+1}`, compensations `zeta_k` like `x_k`
         (sizes from `plant.strict_feedback_scale()`)."""
-        sf = plant.strict_feedback_scale()
-        return {"chi": sf[1:], "zeta": sf}
+        return filter_scale(plant.strict_feedback_scale())
 
     def _law(self, t, x, state, plant, reference):
         xs = plant.to_strict_feedback(x)
@@ -143,11 +132,3 @@ class Backstepping(AbstractController):
 def _g_last_nominal(plant, xs):
     # The last known g is the one at nominal conditions (for the EHS: g3 at P1 = P2 = (Ps + Pt)/2).
     return plant.known_g(xs[0], xs)[-1]
-
-
-def _check_order(controller, plant):
-    if controller.order != plant.order:
-        raise ValueError(
-            f"controller {controller.name!r} has order {controller.order} (length of kappa) "
-            f"but the plant has order {plant.order}"
-        )

@@ -9,12 +9,22 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 from .._core._filter import command_filtered_backstepping
-from .._core._math import check_iota, parse_iota
+from .._core._math import parse_iota
 from .._core._observer import NDSODesign, NDSOState, ndso_rhs, observer_gains, observer_matrix, phi_hat
 from .._core._rbf import GaussianRBF, positive_part
-from .._core._validate import check_finite, check_positive
-from ._backstepping import _check_order, _vec
+from .._core._validate import check_positive
 from ._base import AbstractController
+from ._recursion import (
+    check_filter_gains,
+    check_order,
+    check_step_gains,
+    filter_gains,
+    filter_init,
+    filter_linear_parts,
+    filter_scale,
+    step_gains,
+    vec,
+)
 
 
 class Proposed(AbstractController):
@@ -107,22 +117,16 @@ class Proposed(AbstractController):
         label: str = "proposed",
     ):
         self.label = str(label)
-        kappa = jnp.asarray(kappa, dtype=jnp.float64)
-        if kappa.ndim != 1 or kappa.shape[0] < 2:
-            raise ValueError(f"kappa must have one entry per step (n >= 2); got {kappa.shape}")
-        n = kappa.shape[0]
-        self.kappa = kappa
-        self.eta = _vec(eta, n, "eta")
-        self.gamma = _vec(gamma, n, "gamma")
-        self.lam = _vec(lam, n, "lambda")
-        self.theta0 = _vec(theta0, n, "theta0")
-        self.omega = _vec(omega, n, "omega")
-        self.l_coeff = _vec(l_coeff, n, "l_coeff (observer gain coefficients)")
+        self.kappa, n = step_gains(kappa)
+        self.eta = vec(eta, n, "eta")
+        self.gamma = vec(gamma, n, "gamma")
+        self.lam = vec(lam, n, "lambda")
+        self.theta0 = vec(theta0, n, "theta0")
+        self.omega = vec(omega, n, "omega")
+        self.l_coeff = vec(l_coeff, n, "l_coeff (observer gain coefficients)")
         self.delta = jnp.asarray(delta, dtype=jnp.float64)
         self.sigma = jnp.asarray(sigma, dtype=jnp.float64)
-        self.tau = _vec(tau, n - 1, "tau (filter constants)")
-        self.vlimit = _vec(vlimit, n - 1, "vlimit")
-        self.z_eps = _vec(z_eps, n, "z_eps")
+        self.tau, self.vlimit, self.z_eps = filter_gains(n, tau, vlimit, z_eps)
         bases = tuple(bases)
         if len(bases) != n:
             raise ValueError(f"need one basis (or None) per step: {n}; got {len(bases)}")
@@ -136,9 +140,7 @@ class Proposed(AbstractController):
 
     def __check_init__(self):
         n = self.order
-        check_iota(*self.iota_pq)
-        check_finite("kappa", self.kappa)
-        check_positive("eta", self.eta, allow_zero=True)
+        check_step_gains(self)
         check_positive("gamma (learning rate)", self.gamma, allow_zero=True)
         check_positive("lambda (leakage)", self.lam, allow_zero=True)
         check_positive("theta0 (initial norm estimate)", self.theta0, allow_zero=True)
@@ -146,9 +148,7 @@ class Proposed(AbstractController):
         check_positive("l_coeff (observer gain coefficients)", self.l_coeff)
         check_positive("delta (observer bandwidth)", self.delta)
         check_positive("sigma", self.sigma)
-        check_positive("tau (command-filter constant)", self.tau)
-        check_positive("vlimit", self.vlimit, allow_inf=True)
-        check_positive("z_eps", self.z_eps)
+        check_filter_gains(self)
         for k, b in enumerate(self.bases):
             if b is not None and max(b.inputs) >= n:
                 raise ValueError(
@@ -207,8 +207,7 @@ class Proposed(AbstractController):
         W = jnp.diag(self.omega)
         I = jnp.eye(n)
         ndso = jnp.block([[chain - Lfirst + W, I], [-W @ (chain + W), -W]])
-        zeta = -jnp.diag(self.kappa) + jnp.diag(g[:-1], k=1) - jnp.diag(g[:-1], k=-1)
-        out = {"ndso": ndso, "chi": -jnp.diag(1.0 / self.tau), "zeta": zeta, "theta": -jnp.diag(self.lam)}
+        out = {"ndso": ndso, **filter_linear_parts(self.kappa, self.tau, g), "theta": -jnp.diag(self.lam)}
         if self.adaptive_law == "weights":
             lam = jnp.concatenate([jnp.full((0 if b is None else b.n_nodes,), self.lam[k])
                                    for k, b in enumerate(self.bases)])
@@ -216,16 +215,11 @@ class Proposed(AbstractController):
         return out
 
     def init(self, plant, reference):
-        _check_order(self, plant)
+        check_order(self, plant)
         n = self.order
         y0 = plant.to_strict_feedback(plant.initial_state())[0]
         xhat = jnp.zeros(n).at[0].set(y0)
-        state = {
-            "ndso": NDSOState(xhat, -self.omega * xhat),
-            "theta": self.theta0,
-            "chi": jnp.zeros(n - 1),
-            "zeta": jnp.zeros(n),
-        }
+        state = {"ndso": NDSOState(xhat, -self.omega * xhat), "theta": self.theta0, **filter_init(n)}
         if self.adaptive_law == "weights":
             state["weights"] = tuple(
                 jnp.zeros(0) if b is None else jnp.full((b.n_nodes,), jnp.sqrt(self.theta0[k] / b.n_nodes))
@@ -240,12 +234,7 @@ class Proposed(AbstractController):
         `plant.strict_feedback_scale()`."""
         sf = plant.strict_feedback_scale()
         theta = jnp.where(self.theta0 > 0, self.theta0, 1.0)
-        out = {
-            "ndso": NDSOState(sf, jnp.maximum(self.omega, 1.0) * sf),
-            "theta": theta,
-            "chi": sf[1:],
-            "zeta": sf,
-        }
+        out = {"ndso": NDSOState(sf, jnp.maximum(self.omega, 1.0) * sf), "theta": theta, **filter_scale(sf)}
         if self.adaptive_law == "weights":
             out["weights"] = tuple(
                 jnp.zeros(0) if b is None else jnp.full((b.n_nodes,), jnp.sqrt(theta[k] / b.n_nodes))
@@ -268,7 +257,8 @@ class Proposed(AbstractController):
         if self.adaptive_law == "weights":
             phis = [None if b is None else b(v) for b in self.bases]
             phisq = jnp.stack([jnp.zeros(()) if p is None else jnp.dot(p, p) for p in phis])
-            pp = jnp.stack([jnp.zeros(()) if p is None else jnp.dot(w, p) for p, w in zip(phis, state["weights"], strict=True)])
+            pp = jnp.stack([jnp.zeros(()) if p is None else jnp.dot(w, p)
+                            for p, w in zip(phis, state["weights"], strict=True)])
         else:
             phis = None
             phisq = self._phi_sq(v)
