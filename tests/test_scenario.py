@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import refused
 
 import ehsjax
 from ehsjax._app._cli import main
@@ -280,8 +281,7 @@ def test_cli_scenario_writes_strict_json(tmp_path, capsys):
 def test_cli_scenario_bad_input_exit_2(tmp_path, capsys, extra, word):
     out = tmp_path / "c.json"
     argv = ["certify", "--scenario", "--controller", "pid", "--t1", str(T1), "--json", str(out)] + extra
-    assert main(argv) == 2
-    assert word in capsys.readouterr().err
+    refused(capsys, argv, word)
     assert not out.exists()
 
 
@@ -308,7 +308,8 @@ def test_spread_is_one_check_on_the_open_interval(loop):
     plant, c = loop
     for bad in (0.0, 1.0, -0.1, 1.5, float("nan"), True, "0.2"):
         for call in (lambda: parameter_box(plant, bad), lambda: check_montecarlo(4, bad),
-                     lambda: ehsjax.scenario_certificate(plant, c, SPEC, epsilon=0.1, beta=0.1, spread=bad)):
+                     lambda: ehsjax.scenario_certificate(plant, c, SPEC, epsilon=0.1, beta=0.1, spread=bad),
+                     lambda: ehsjax.evaluate_generalisation(plant, c, c, T1, spread=bad)):
             with pytest.raises(ValueError, match=r"spread must be a number in \(0, 1\)"):
                 call()
     assert parameter_box(plant, 0.5, ("m",)) == {"m": (0.327 * 0.5, 0.327 * 1.5)}

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from .._core._reference import SineSumReference
+from .._core._validate import check_spread
 from .._loop._continuous import simulate
 from .._loop._options import Options
 from ._box import default_parameters
@@ -49,6 +50,7 @@ def evaluate_generalisation(plant, before, after, t1: float, *, spread: float = 
     controller). Defaults: `HELD_OUT_REFERENCES` and `PERTURBED` for the EHS; for
     another plant, variations of its own reference (half the amplitude at 1.6x the
     frequency, 0.6x at 0.6x, both) and its `uncertain_parameters()`."""
+    spread = check_spread(spread)
     if references is None:
         references = _held_out_for(plant)
     if perturbed is None:
