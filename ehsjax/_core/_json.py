@@ -74,8 +74,9 @@ def json_text(doc) -> str:
 
 
 def write_json(path: str | Path, doc) -> str:
-    """Write `doc` to `path` as `json_text(doc)` (strict JSON, no NaN/Infinity),
-    atomically (`atomic_write`); returns the text written."""
+    """Write `doc` to `path` as indented, strict JSON (no NaN/Infinity: such values
+    become null and a `notes` entry of the document says which keys they were),
+    atomically (never half-written, no temporary file left); returns the text written."""
     text = json_text(doc)
 
     def write(tmp):
