@@ -215,15 +215,7 @@ def simulate(
     `max_abs_u`, `success`), the result code, solver statistics and `meta` (solver,
     grids, windows, wall time).
     """
-    reference = plant_reference(plant, reference)
-    t1 = check_horizon(t1)
-    if not isinstance(options, Options):
-        raise ValueError(f"options must be an ehsjax.Options; got {options!r}")
-    options.check(t1)
-    if not (isinstance(save_dt, int | float) and math.isfinite(save_dt) and 0 < save_dt <= t1):
-        raise ValueError(f"save_dt must be in (0, t1={t1}]; got {save_dt!r}")
-    controller.init(plant, reference)  # order and structure checks, before compiling
-    check_loop(plant, controller, reference)
+    reference, t1 = _check_simulate(plant, controller, reference, t1, options, save_dt)
     ts_save = jnp.asarray(metric_grid(t1, save_dt))
     ts_metric = jnp.asarray(metric_grid(t1, options.metric_dt))
     start = time.perf_counter()
@@ -231,19 +223,7 @@ def simulate(
     wall = time.perf_counter() - start
     xp, cs, diags, x1d, em, code, stats, metrics = jax.tree_util.tree_map(np.asarray, out)
     metrics = {k: (bool(v) if k == "success" else float(v)) for k, v in metrics.items()}
-    meta = {
-        **options.describe(t1),
-        "save_dt": save_dt,
-        "wall_time_s_including_any_compile": wall,
-        "controller": controller.display_name(),
-        "gains": controller.gains(),
-        "plant": type(plant).__name__,
-        "plant_parameters": plant.parameters(),
-        "units": plant_units(plant),
-        "x0": [float(v) for v in np.asarray(plant.initial_state())],
-        "reference": reference.to_dict(),
-        "result_text": RESULT_CODES[int(code)],
-    }
+    meta = _simulation_meta(plant, controller, reference, t1, options, save_dt, wall, code)
     return Simulation(
         t=np.asarray(ts_save),
         x=xp,
@@ -258,3 +238,34 @@ def simulate(
         stats={k: int(v) for k, v in stats.items()},
         meta=meta,
     )
+
+
+def _check_simulate(plant, controller, reference, t1, options, save_dt):
+    """`simulate`'s checks, before anything compiles; returns `(reference, t1)`."""
+    reference = plant_reference(plant, reference)
+    t1 = check_horizon(t1)
+    if not isinstance(options, Options):
+        raise ValueError(f"options must be an ehsjax.Options; got {options!r}")
+    options.check(t1)
+    if not (isinstance(save_dt, int | float) and math.isfinite(save_dt) and 0 < save_dt <= t1):
+        raise ValueError(f"save_dt must be in (0, t1={t1}]; got {save_dt!r}")
+    controller.init(plant, reference)  # order and structure checks, before compiling
+    check_loop(plant, controller, reference)
+    return reference, t1
+
+
+def _simulation_meta(plant, controller, reference, t1, options, save_dt, wall, code) -> dict:
+    """How a `simulate` result was obtained."""
+    return {
+        **options.describe(t1),
+        "save_dt": save_dt,
+        "wall_time_s_including_any_compile": wall,
+        "controller": controller.display_name(),
+        "gains": controller.gains(),
+        "plant": type(plant).__name__,
+        "plant_parameters": plant.parameters(),
+        "units": plant_units(plant),
+        "x0": [float(v) for v in np.asarray(plant.initial_state())],
+        "reference": reference.to_dict(),
+        "result_text": RESULT_CODES[int(code)],
+    }
