@@ -2,8 +2,9 @@
 and (`tune-at-ts`) the proposed controller's filter constant and observer bandwidth
 retuned for a sample rate through the digital loop.
 
-    python benchmarks/sampling.py tune-at-ts [--rates 1000,2000] [--t1 1] [--delay 1] [--bits 16]
+    python benchmarks/sampling.py tune-at-ts [--rates 1000,2000] [--t1 1] [--delay 1] [--bits 16|none] [--y-range LO,HI]
         [--tau-over-ts 0.1,1,3] [--delta 500,1000,2000] [--kappa-scale 1] --json OUT
+    python benchmarks/sampling.py euler-margin [--delta 300,...] [--rates 10000,...] --json OUT
     python benchmarks/sampling.py export-check [--controller proposed-revised] [--ts 1e-3] --out DIR --json OUT
 
     python benchmarks/sampling.py [--t1 3] [--controllers pid,bsc,proposed-revised]
@@ -92,7 +93,8 @@ def tune_at_ts(argv):
     ap.add_argument("--rates", default="1000,2000")
     ap.add_argument("--t1", type=float, default=1.0)
     ap.add_argument("--delay", type=int, default=1)
-    ap.add_argument("--bits", type=int, default=16)
+    ap.add_argument("--bits", default="16", help="position-sensor bits, or none (exact y)")
+    ap.add_argument("--y-range", default=None, help="LO,HI of the quantiser [m] (default the stroke 0,L)")
     ap.add_argument("--tau-over-ts", default="0.1,1,3")
     ap.add_argument("--delta", default="500,1000,2000")
     ap.add_argument("--methods", default="zoh,zoh[chi+zeta+theta]", help="euler, zoh or zoh[block+block]")
@@ -100,8 +102,12 @@ def tune_at_ts(argv):
     ap.add_argument("--interval-steps", type=int, default=2000)
     ap.add_argument("--json", required=True)
     a = ap.parse_args(argv)
+    a.bits = None if a.bits.strip().lower() == "none" else int(a.bits)
     plant = ej.ehs_preset("paper")
     ref = ej.paper_reference()
+    y_range = None
+    if a.bits is not None:
+        y_range = (0.0, float(plant.L)) if a.y_range is None else tuple(float(v) for v in a.y_range.split(","))
     base = ej.make_controller("proposed-revised", plant)
     solver = dataclasses.replace(ej.DEFAULT_OPTIONS.solver, max_steps=a.interval_steps)
     opt = dataclasses.replace(ej.DEFAULT_OPTIONS, solver=solver, bounds=ej.Bounds(u_bound=1e4))
@@ -125,7 +131,8 @@ def tune_at_ts(argv):
             meta.append({"method": m, "tau2": g["tau2"], "tau3": g["tau3"], "delta": dl,
                          "kappa": [g["kappa1"], g["kappa2"], g["kappa3"]]})
         t0 = time.perf_counter()
-        b = ej.digital_batch(plant, lanes, ref, a.t1, bits=a.bits, y_range=(0.0, float(plant.L)), options=opt)
+        b = ej.digital_batch(plant, lanes, ref, a.t1, bits=a.bits,
+                             y_range=y_range, options=opt)
         mm, code = b["metrics"], b["result"]
         wall = time.perf_counter() - t0
         for i, md in enumerate(meta):
@@ -145,7 +152,9 @@ def tune_at_ts(argv):
                    "factor on kappa through the sampled loop (digital step, ZOH on u), other gains as designed",
            "command": "python benchmarks/sampling.py tune-at-ts " + " ".join(argv),
            "preset": "paper", "t1": a.t1, "steady_window": list(ej.DEFAULT_OPTIONS.windows(a.t1)[0]),
-           "delay_samples": a.delay, "sensor_bits": a.bits, "sensor_range_m": [0.0, float(plant.L)],
+           "delay_samples": a.delay, "sensor_bits": a.bits,
+           "sensor_range_m": None if a.bits is None else list(y_range),
+           "sensor_lsb_m": None if a.bits is None else (y_range[1] - y_range[0]) / (2**a.bits - 1),
            "continuous_designed": float(cont.metrics["max_abs_error_steady"]),
            "interval_step_budget": a.interval_steps, "u_bound": 1e4, "solver": opt.describe(a.t1)["solver"],
            "rows": rows, "best_per_rate": best, "total_wall_s": time.perf_counter() - t_all,
@@ -238,9 +247,46 @@ def export_check(argv):
     print(json.dumps(out, indent=2))
 
 
+def euler_margin(argv):
+    """Forward Euler's amplification of each linear block of proposed-revised: the largest
+    `|1 + Ts lambda|` over the eigenvalues `lambda` of the block's matrix (`linear_parts`),
+    per observer bandwidth `delta` and sample period (above 1: the block's Euler update is
+    unstable on its own)."""
+    import os
+
+    ap = argparse.ArgumentParser(prog="sampling.py euler-margin")
+    ap.add_argument("--delta", default="300,500,700,1000,1400,2000")
+    ap.add_argument("--rates", default="10000,5000,2000,1000")
+    ap.add_argument("--json", required=True)
+    a = ap.parse_args(argv)
+    plant = ej.ehs_preset("paper")
+    base = ej.make_controller("proposed-revised", plant)
+    rows = []
+    for dl in [float(v) for v in a.delta.split(",")]:
+        c = base.with_gains({"delta": dl})
+        lam = {k: np.linalg.eigvals(np.asarray(A)) for k, A in c.linear_parts(plant, None).items()}
+        row = {"delta": dl, "eigenvalue_magnitudes": {k: sorted(float(x) for x in np.abs(v)) for k, v in lam.items()},
+               "euler_amplification": {}}
+        for rate in [float(v) for v in a.rates.split(",")]:
+            row["euler_amplification"][f"{rate:g}"] = {k: float(np.max(np.abs(1 + v / rate))) for k, v in lam.items()}
+        rows.append(row)
+        print(json.dumps(row), flush=True)
+    out = {"what": "forward Euler's amplification max |1 + Ts lambda| of each linear block of proposed-revised "
+                   "(eigenvalues of linear_parts), designed gains except delta; above 1: unstable on its own",
+           "command": "python benchmarks/sampling.py euler-margin " + " ".join(argv),
+           "note": "chi uses the designed tau = 1e-4 s (the grids set tau2 = tau3 >= Ts, which keeps chi stable)",
+           "rows": rows}
+    with open(a.json + ".tmp", "w") as f:
+        json.dump(out, f, indent=2)
+    os.replace(a.json + ".tmp", a.json)
+    print(f"wrote {a.json}")
+
+
 def main():
     import sys
 
+    if len(sys.argv) > 1 and sys.argv[1] == "euler-margin":
+        return euler_margin(sys.argv[2:])
     if len(sys.argv) > 1 and sys.argv[1] == "tune-at-ts":
         return tune_at_ts(sys.argv[2:])
     if len(sys.argv) > 1 and sys.argv[1] == "export-check":
