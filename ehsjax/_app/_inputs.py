@@ -9,6 +9,7 @@ import math
 from pathlib import Path
 
 from .._core._reference import SineSumReference
+from .._core._validate import check_real
 from ._io import CLIError
 
 
@@ -53,16 +54,14 @@ def load_gains(path: str | Path) -> dict:
             continue
         if k.startswith("vlimit") and v == math.inf:  # "no limit"
             continue
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise CLIError(f"gain {k!r} in {str(path)!r} must be a finite number; got {v!r}")
+        check_real(f"gain {k!r} in {str(path)!r}", v)
     return d
 
 
 def load_plant_overrides(path: str | Path) -> dict:
     d = load_json_object(path, "plant")
     for k, v in d.items():
-        if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-            raise CLIError(f"plant parameter {k!r} in {str(path)!r} must be a finite number; got {v!r}")
+        check_real(f"plant parameter {k!r} in {str(path)!r}", v)
     return d
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .._core._validate import check_integer
 from .._loop._options import DEFAULT_OPTIONS, Options
 from ._sweep import SweepResult, sweep
 
@@ -15,9 +16,7 @@ def init_distributed(coordinator_address: str, num_processes: int, process_id: i
     other JAX work). On CPU the cross-process collectives use gloo."""
     import jax
 
-    for name, v in (("num_processes", num_processes), ("process_id", process_id)):
-        if isinstance(v, bool) or not isinstance(v, int) or v < 0:
-            raise ValueError(f"{name} must be a non-negative integer; got {v!r}")
+    num_processes, process_id = check_integer("num_processes", num_processes), check_integer("process_id", process_id)
     if not 0 <= process_id < num_processes:
         raise ValueError(f"process_id must be in [0, num_processes={num_processes}); got {process_id}")
     jax.config.update("jax_cpu_collectives_implementation", "gloo")

@@ -14,6 +14,8 @@ import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
 
+from .._core._validate import check_integer
+
 MAX_CONFIGS = 10_000_000
 
 
@@ -102,8 +104,7 @@ def grid(ranges: dict[str, tuple[float, float, int]], log: bool = False) -> dict
     """Cartesian grid; `ranges[name] = (lo, hi, count)`, log-spaced with `log=True`."""
     total = 1
     for name, (lo, hi, cnt) in ranges.items():
-        if isinstance(cnt, bool) or not isinstance(cnt, int | np.integer) or cnt <= 0:
-            raise ValueError(f"count of {name!r} must be a positive integer; got {cnt!r}")
+        check_integer(f"count of {name!r}", cnt, minimum=1)
         if log and lo <= 0:
             raise ValueError(f"--log needs positive ranges; {name!r} starts at {lo}")
         total *= int(cnt)  # Python ints: no overflow; checked before anything is allocated
@@ -117,13 +118,10 @@ def grid(ranges: dict[str, tuple[float, float, int]], log: bool = False) -> dict
 
 def random_samples(ranges: dict[str, tuple[float, float]], n: int, seed: int = 0, log: bool = False):
     """`n` uniform (or log-uniform) samples in the box, reproducible from `seed`."""
-    if isinstance(n, bool) or not isinstance(n, int | np.integer) or n <= 0:
-        raise ValueError(f"number of random samples must be a positive integer; got {n!r}")
+    n = check_integer("number of random samples", n, minimum=1)
     if n > MAX_CONFIGS:
         raise ValueError(f"{n} samples exceed the limit of {MAX_CONFIGS}")
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
-        raise ValueError(f"seed must be a non-negative integer; got seed={seed!r}")
-    n = int(n)
+    seed = check_integer("seed", seed)
     rng = np.random.default_rng(seed)
     out = {}
     for name, (lo, hi) in ranges.items():

@@ -11,11 +11,11 @@ samples, vmapped and differentiated.
 
 from __future__ import annotations
 
-import math
-
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
+
+from .._core._validate import check_real
 
 # The margin of a condition on a run that did not finish (result code != 0) or whose
 # metric is not finite. Finite on purpose (no -inf): margins are minimised, sorted,
@@ -31,12 +31,7 @@ SPEC_METRICS = {"e_max": "max_abs_error_steady", "u_max": "max_abs_u", "rms_max"
 def _check_bound(name, v, *, optional=False):
     if v is None and optional:
         return None
-    if isinstance(v, bool) or not isinstance(v, int | float | np.integer | np.floating):
-        raise ValueError(f"Spec {name} must be a finite number > 0; got {name}={v!r}")
-    v = float(v)
-    if not (math.isfinite(v) and v > 0):
-        raise ValueError(f"Spec {name} must be a finite number > 0; got {name}={v!r}")
-    return v
+    return check_real(f"Spec {name}", v, lo=0.0, lo_open=True)
 
 
 class Spec(eqx.Module):

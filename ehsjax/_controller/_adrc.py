@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from .._core._validate import check_positive, concrete
+from .._core._validate import check_integer, check_positive, concrete
 from ._base import AbstractController
 
 # Default bandwidths, measured by benchmarks/adrc_bandwidth.py (preset "paper", paper
@@ -108,9 +108,7 @@ class ADRC(AbstractController):
 
     def __init__(self, omega_o=DEFAULT_OMEGA_O, omega_c=DEFAULT_OMEGA_C, b0_scale=1.0, order: int = 3,
                  model=None, label: str = "adrc"):
-        if isinstance(order, bool) or not isinstance(order, int | np.integer):
-            raise ValueError(f"ADRC order must be an integer >= 1; got order={order!r}")
-        self.n = int(order)
+        self.n = check_integer("ADRC order", order, minimum=1)
         self.omega_o = jnp.asarray(omega_o, dtype=jnp.float64)
         self.omega_c = jnp.asarray(omega_c, dtype=jnp.float64)
         self.b0_scale = jnp.asarray(b0_scale, dtype=jnp.float64)

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from .._core._math import parse_iota
+from .._core._validate import check_real
 
 
 class AbstractController(eqx.Module):
@@ -188,8 +189,7 @@ class AbstractController(eqx.Module):
                 p, q = parse_iota(value)
                 new = eqx.tree_at(lambda c: c.iota_pq, new, (p, q))
                 continue
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ValueError(f"gain {key!r} must be a number; got {value!r}")
+            value = check_real(f"gain {key!r}", value, finite=False)
             if not math.isfinite(value) and not (key.startswith("vlimit") and value == math.inf):
                 raise ValueError(f"gain {key!r} must be finite; got {value!r}")
             field, idx = new.gain_address(key)

@@ -16,6 +16,8 @@ from fractions import Fraction
 
 import jax.numpy as jnp
 
+from ._validate import is_integer
+
 
 def odd_power(z, iota, eps):
     """`sign(z) |z|**iota`, regularised below `|z| ~ eps`.
@@ -38,7 +40,7 @@ def signed_sqrt(dp, dp_lam):
 
 def check_iota(p: int, q: int) -> Fraction:
     """Validate `iota = p/q` with p, q odd positive integers and 1/2 < iota < 1."""
-    if not (isinstance(p, int) and isinstance(q, int)) or isinstance(p, bool):
+    if not (is_integer(p) and is_integer(q)):
         raise ValueError(f"iota must be given as two odd integers (p, q); got p={p!r}, q={q!r}")
     if p <= 0 or q <= 0 or p % 2 == 0 or q % 2 == 0:
         raise ValueError(f"iota = p/q needs odd positive p and q; got p={p}, q={q}")

@@ -5,6 +5,7 @@ from __future__ import annotations
 import jax.numpy as jnp
 
 from ._results import RESULT_CODES as RESULT_CODES  # noqa: F401  (re-exported)
+from ._validate import check_real
 
 METRIC_NAMES = (
     "max_abs_error_steady",
@@ -97,9 +98,7 @@ def check_thresholds(rise=RISE, settling=SETTLING) -> tuple[tuple[float, float],
         raise ValueError(f"rise must be a pair (lo, hi) of fractions in (0, 1); got rise={rise!r}") from None
     if not (0.0 < lo < hi < 1.0):
         raise ValueError(f"rise thresholds must satisfy 0 < lo < hi < 1; got rise={rise!r}")
-    if isinstance(settling, bool) or not isinstance(settling, int | float):
-        raise ValueError(f"settling must be a fraction in (0, 1); got settling={settling!r}")
-    settling = float(settling)
+    settling = check_real("settling", settling, finite=False)  # nan and inf: the range message below
     if not (0.0 < settling < 1.0):
         raise ValueError(f"settling must be a fraction in (0, 1) (0.02 = a 2% band); got settling={settling!r}")
     return (lo, hi), settling

@@ -13,7 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
-from ._validate import check_finite, check_positive, concrete
+from ._validate import check_finite, check_positive, check_real, concrete
 
 # Highest reference frequency `check_reference` accepts by default [Hz]. The EHS's
 # hydraulic natural frequency `sqrt(beta/m (A1^2/V1 + A2^2/V2)) / (2 pi)` is 152 Hz at
@@ -174,19 +174,13 @@ class SineSumReference(AbstractReference):
                     raise ValueError(f"reference sines[{i}] lacks {key!r}")
             vals = []
             for key in ("amplitude", "frequency_hz", "phase"):
-                v = s.get(key, 0.0)
-                if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-                    raise ValueError(f"reference sines[{i}].{key} must be a finite number; got {v!r}")
-                vals.append(float(v))
+                vals.append(check_real(f"reference sines[{i}].{key}", s.get(key, 0.0)))
             if vals[1] < 0:
                 raise ValueError(f"reference sines[{i}].frequency_hz must be >= 0; got {vals[1]}")
             amps.append(vals[0])
             freqs.append(vals[1])
             phases.append(vals[2])
-        off = d.get("offset", 0.0)
-        if isinstance(off, bool) or not isinstance(off, int | float) or not math.isfinite(off):
-            raise ValueError(f"reference offset must be a finite number; got {off!r}")
-        return cls(float(off), amps, freqs, phases)
+        return cls(check_real("reference offset", d.get("offset", 0.0)), amps, freqs, phases)
 
     @classmethod
     def from_json(cls, path: str | Path) -> SineSumReference:

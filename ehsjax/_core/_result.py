@@ -36,6 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ._validate import is_integer
+
 FORMAT = "ehsjax.result"
 FORMAT_VERSION = 1
 HEADER = "__ehsjax__"
@@ -296,7 +298,7 @@ def load(path):
                              f"if any, expected {FORMAT!r})" if isinstance(header, dict) else
                              f"{name!r} is not an ehsjax result file (its header is not a JSON object)")
         version = header.get("version")
-        if isinstance(version, bool) or not isinstance(version, int) or version < 1:
+        if not is_integer(version) or version < 1:
             raise ValueError(f"{name!r} has an invalid format version {version!r}")
         if version > FORMAT_VERSION:
             raise ValueError(f"{name!r} was written in result format {version} (by ehsjax "

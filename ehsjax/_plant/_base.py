@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import abc
 import dataclasses
-import math
 
 import equinox as eqx
 import jax
@@ -18,7 +17,7 @@ import numpy as np
 from jaxtyping import Array, Bool, Float
 
 from .._core._reference import AbstractReference, check_reference
-from .._core._validate import concrete
+from .._core._validate import check_finite, check_integer, check_real, concrete
 
 # The methods a plant must define (checked when a plant is handed to a tool, so that
 # a missing one is named at once and not deep inside a trace).
@@ -260,11 +259,10 @@ class AbstractPlant(eqx.Module):
             raise ValueError(f"unknown {type(self).__name__} parameter(s) {unknown}; known: {sorted(known)}")
         new = self
         for name, v in params.items():
-            if isinstance(v, bool) or not isinstance(v, int | float | np.floating | np.integer):
-                raise ValueError(f"{type(self).__name__} parameter {name} must be a number; got {v!r}")
-            if not math.isfinite(float(v)):
-                raise ValueError(f"{type(self).__name__} parameter {name} must be finite; got {v!r}")
-            new = new.set_parameter(name, float(v))
+            what = f"{type(self).__name__} parameter {name}"
+            x = check_real(what, v, finite=False)
+            check_finite(what, x)
+            new = new.set_parameter(name, x)
         check_plant_invariants(new)
         return new
 
@@ -289,9 +287,7 @@ def check_plant(plant) -> None:
     method and the value."""
     if not isinstance(plant, AbstractPlant):
         raise ValueError(f"plant must be an ehsjax.AbstractPlant (see the 'Your own plant' docs); got {plant!r}")
-    n = plant.order
-    if isinstance(n, bool) or not isinstance(n, int) or n < 2:
-        raise ValueError(f"{type(plant).__name__}.order must be an integer >= 2; got {n!r}")
+    n = check_integer(f"{type(plant).__name__}.order", plant.order, minimum=2)
     x0 = np.asarray(plant.initial_state())
     if x0.ndim != 1:
         raise _shape_error(plant, "initial_state()", x0.shape, "(p,)")

@@ -9,7 +9,7 @@ from jaxtyping import Array, Float
 
 from .._core._math import signed_sqrt
 from .._core._reference import MAX_REFERENCE_HZ, paper_reference
-from .._core._validate import check_finite, check_positive, concrete
+from .._core._validate import check_finite, check_numeric, check_positive, concrete
 from ._base import AbstractPlant
 
 # Plausibility bounds of `EHS.check_physics`: a stroke of a few millimetres at least (the
@@ -98,9 +98,7 @@ class EHS(AbstractPlant):
         defaults = dict(PRESETS["paper"])
         defaults.update(params)
         for name in names:
-            v = defaults[name]
-            if isinstance(v, bool) or isinstance(v, str):
-                raise ValueError(f"EHS parameter {name} must be a number; got {v!r}")
+            v = check_numeric(f"EHS parameter {name}", defaults[name])
             setattr(self, name, jnp.asarray(v, dtype=jnp.float64))
 
     def __check_init__(self):

@@ -43,7 +43,7 @@ import equinox as eqx
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
-from .._core._validate import check_finite, check_positive
+from .._core._validate import check_finite, check_numeric, check_positive
 from ._base import AbstractPlant
 from ._ehs import EHS, PRESETS
 
@@ -77,9 +77,7 @@ class EHSValve(AbstractPlant):
         self.hydraulics = hydraulics
         values = {**VALVE_DEFAULTS, **valve}
         for name in VALVE_PARAMETERS:
-            v = values[name]
-            if isinstance(v, bool) or isinstance(v, str):
-                raise ValueError(f"EHSValve parameter {name} must be a number; got {v!r}")
+            v = check_numeric(f"EHSValve parameter {name}", values[name])
             setattr(self, name, jnp.asarray(v, dtype=jnp.float64))
 
     def __check_init__(self):
