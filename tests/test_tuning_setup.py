@@ -106,3 +106,19 @@ def test_tune_robust_stops_on_non_finite_gains():
     assert r.meta["stopped"] and "non-finite" in r.meta["stopped"] and r.meta["stopped"] in lines
     assert r.history["cost"].shape[0] < 4
     assert all(math.isfinite(v) for v in r.final.values())
+
+
+def test_tune_robust_checks_its_inputs_as_tune_does():
+    """Both tuners refuse bad weights and learning rates (one `check_weights`, as `tune`
+    always did) before anything is compiled."""
+    plant = ej.make_plant("ehs", "paper")
+    shared = [({"weights": ej.CostWeights(effort=-1.0)}, "weights.effort"),
+              ({"weights": ej.CostWeights(tracking_term="max")}, "weights.tracking_term"),
+              ({"learning_rate": 0.0}, "learning_rate"), ({"learning_rate": math.nan}, "learning_rate"),
+              ({"steps": True}, "steps")]
+    for bad, word in shared:
+        with pytest.raises(ValueError, match=word):
+            ej.tune(plant, ej.PID(), ["Kp"], t1=0.2, **bad)
+    for bad, word in shared + [({"spec_target": 1.0}, "spec_target"), ({"temperature": -1.0}, "temperature")]:
+        with pytest.raises(ValueError, match=word):
+            ej.tune_robust(plant, ej.PID(), SPEC, ("Kp",), t1=0.2, certify_samples=0, **bad)
