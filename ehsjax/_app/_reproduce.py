@@ -137,23 +137,23 @@ def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1
 def _figures(out: Path, sims: dict, estimates: dict, preset: str):
     import matplotlib.pyplot as plt
 
-    from . import _plot
+    from . import _paper_figures as paper
 
     figs = {
-        "fig2_tracking.png": _plot.fig_tracking(sims, preset),
-        "fig3_velocity.png": _plot.fig_velocity(sims, preset),
-        "fig4_load_force.png": _plot.fig_force(sims, preset),
-        "fig5_control.png": _plot.fig_control(sims, preset),
+        "fig2_tracking.png": paper.fig_tracking(sims, preset),
+        "fig3_velocity.png": paper.fig_velocity(sims, preset),
+        "fig4_load_force.png": paper.fig_force(sims, preset),
+        "fig5_control.png": paper.fig_control(sims, preset),
     }
     prop = {k: s for k, s in sims.items() if estimates[k]}
     # The observer/network figures (Figs. 6-9) for every design with an NDSO, the literal one included:
     # its figures end with an x where the run stopped.
     for name, s in prop.items():
         tag = name.replace("-", "_")
-        figs[f"fig6_estimates_{tag}.png"] = _plot.fig_estimates(s, name, preset)
-        figs[f"fig7_theta_{tag}.png"] = _plot.fig_theta(s, name, preset)
-        figs[f"fig8_positive_part_{tag}.png"] = _plot.fig_positive_part(s, name, preset)
-        figs[f"fig9_approximation_{tag}.png"] = _plot.fig_approximation(s, name, preset)
+        figs[f"fig6_estimates_{tag}.png"] = paper.fig_estimates(s, name, preset)
+        figs[f"fig7_theta_{tag}.png"] = paper.fig_theta(s, name, preset)
+        figs[f"fig8_positive_part_{tag}.png"] = paper.fig_positive_part(s, name, preset)
+        figs[f"fig9_approximation_{tag}.png"] = paper.fig_approximation(s, name, preset)
     for fname, fig in figs.items():
         write_figure(out / fname, fig)
         plt.close(fig)

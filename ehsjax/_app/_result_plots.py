@@ -17,9 +17,12 @@ from .._core._result import register_plotter, register_state_namer, register_uni
 
 
 def _plt():
-    from . import _plot
+    # matplotlib is imported here, on the first `.plot()`; `P` has the study figures and `grid`
+    import matplotlib.pyplot as plt
 
-    return _plot.plt, _plot
+    from . import _study_figures
+
+    return plt, _study_figures
 
 
 class _Labels:
@@ -103,7 +106,7 @@ def _time_panels(t, e, u, x1d_t, x1d, lab: _Labels, title: str, steady=None):
     axes[2].plot(t[np.isfinite(u)], u[np.isfinite(u)], color="tab:blue", lw=0.8)
     axes[2].set_ylabel(lab.u())
     axes[2].set_xlabel("t [s]")
-    P._grid(*axes)
+    P.grid(*axes)
     axes[0].set_title(title, fontsize=10)
     return fig
 
@@ -202,7 +205,7 @@ def plot_certificate(cert):
     ax.set_xlabel("margin [-] (positive = holds; symmetric log scale)")
     ax.set_title(f"Certificate of (72): all hold = {bool(cert.all_hold)}, Hurwitz = {bool(cert.hurwitz)}, "
                  f"observer margin best Q = {cert.observer_margin_best_Q:.3g}", fontsize=9)
-    P._grid(ax)
+    P.grid(ax)
     return fig
 
 
@@ -218,7 +221,7 @@ def plot_robust_tune(res):
         v = np.asarray(h[k], dtype=float)
         ax.plot(np.arange(v.shape[0]), v, marker=".")
         ax.set_ylabel(units[k])
-        P._grid(ax)
+        P.grid(ax)
     axes[-1, 0].set_xlabel("iteration")
     axes[0, 0].set_title(f"Robust tuning of {res.meta.get('controller', '')}: {', '.join(res.names)}", fontsize=10)
     return fig

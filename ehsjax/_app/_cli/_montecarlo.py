@@ -101,7 +101,7 @@ def run(args) -> int:
     if m.get("sampled_loop"):
         print(f"(every plant: {sampled_text(m['sampled_loop'])})")
     if args.plot:
-        from .._plot import fig_montecarlo
+        from .._study_figures import fig_montecarlo
 
         write_figure(args.plot, fig_montecarlo(mc))
         print(f"wrote {args.plot}")

@@ -140,7 +140,7 @@ def run(args) -> int:
     finish_checkpoint(folder)
     _report(res, names, args)
     if args.plot:
-        from .._plot import fig_sweep
+        from .._study_figures import fig_sweep
 
         write_figure(args.plot, fig_sweep(res, args.metric))
         print(f"wrote {args.plot}")

@@ -155,7 +155,7 @@ def run(args) -> int:
     write_json(args.out, doc)
     print(f"wrote {args.out} (a gains file: {doc['usage']})")
     if args.plot:
-        from .._plot import fig_tune_history
+        from .._study_figures import fig_tune_history
 
         write_figure(args.plot, fig_tune_history(res))
         print(f"wrote {args.plot}")
