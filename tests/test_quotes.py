@@ -183,6 +183,40 @@ QUOTES += [("docs/example-plants.md", text, EXP, key, fmt) for text, key, fmt in
     ("and 3072 steps/s", _k("friction-mass", "rule-pid", "steps_per_simulated_s"), _F0),
 ] if (ROOT / EXP).exists()]
 
+# docs/digital.md, the rate a retuned design needs (benchmarks/sampling.py tune-at-ts and euler-margin)
+_DG = "docs/digital/"
+_E2 = lambda v: f"{v:.2e}".replace("e-0", "e-")  # noqa: E731
+_TAB = ("| 10 kHz | 5.49e-6 m (tau = 2e-4 s, delta = 800) | 5.49e-6 m | 1.51e-6 m | 4.83e-6 m |",
+        "| 5 kHz | 9.55e-6 m (tau = 4e-4 s, delta = 600) | 1.03e-5 m | 3.20e-6 m | 9.33e-6 m |")
+QUOTES += [("docs/digital.md", text, _DG + kept, key, fmt) for text, kept, key, fmt in [
+    ("(LSB 7.63e-6 m).", "sensor_tuned_16bit.json", "sensor_lsb_m", _E2),
+    ("(LSB 6.41e-6 m) |", "sensor_tuned_16bit_span.json", "sensor_lsb_m", _E2),
+    ("is 4.60e-7 m.", "sensor_tuned_16bit.json", "continuous_designed", _E2),
+    (_TAB[0], "sensor_tuned_16bit.json", "best_per_rate", lambda v: _E2(v["10000.0"]["max_abs_error_steady"])),
+    (_TAB[0], "sensor_tuned_16bit.json", "rows.1.max_abs_error_steady", _E2),
+    (_TAB[0], "sensor_tuned_exact_y.json", "rows.0.max_abs_error_steady", _E2),
+    (_TAB[0], "sensor_tuned_16bit_span.json", "rows.0.max_abs_error_steady", _E2),
+    (_TAB[1], "sensor_tuned_16bit.json", "best_per_rate", lambda v: _E2(v["5000.0"]["max_abs_error_steady"])),
+    (_TAB[1], "sensor_tuned_16bit.json", "rows.10.max_abs_error_steady", _E2),
+    (_TAB[1], "sensor_tuned_exact_y.json", "rows.1.max_abs_error_steady", _E2),
+    (_TAB[1], "sensor_tuned_16bit_span.json", "rows.1.max_abs_error_steady", _E2),
+    ("input peaks at 233 V instead of 50 V", "sensor_tuned_16bit_span.json", "rows.0.max_abs_u", _F0),
+    ("input peaks at 233 V instead of 50 V", "sensor_tuned_16bit.json", "rows.1.max_abs_u", _F0),
+    ("1.02 at delta = 300,", "euler_margin.json", "rows.0.euler_amplification.1000.ndso", lambda v: f"{v:.2f}"),
+    ("1.09 at 700,", "euler_margin.json", "rows.2.euler_amplification.1000.ndso", lambda v: f"{v:.2f}"),
+    ("1.27 at 1000", "euler_margin.json", "rows.3.euler_amplification.1000.ndso", lambda v: f"{v:.2f}"),
+    ("3.51 at 2000", "euler_margin.json", "rows.5.euler_amplification.1000.ndso", lambda v: f"{v:.2f}"),
+    ("10 kHz it is 1.00 for delta", "euler_margin.json", "rows.5.euler_amplification.5000.ndso", lambda v: f"{v:.2f}"),
+    ("10 kHz it is 1.00 for delta", "euler_margin.json", "rows.5.euler_amplification.10000.ndso", lambda v: f"{v:.2f}"),
+    ("for delta = 700 (1.00)", "euler_margin.json", "rows.2.euler_amplification.2000.ndso", lambda v: f"{v:.2f}"),
+    ("At 2 kHz, 2 lanes leave the valid", "sensor_tuned_16bit_low_rates.json", "rows",
+     lambda v: str(sum(r["rate_hz"] == 2000 and r["result"] == 1 for r in v))),
+    ("and 4 exhaust the step budget", "sensor_tuned_16bit_low_rates.json", "rows",
+     lambda v: str(sum(r["rate_hz"] == 2000 and r["result"] == 2 for r in v))),
+    ("At 1 kHz all 6", "sensor_tuned_16bit_low_rates.json", "rows",
+     lambda v: str(sum(r["rate_hz"] == 1000 and r["result"] == 2 for r in v))),
+]]
+
 
 def _value(kept: str, key: str):
     path = ROOT / kept
