@@ -11,7 +11,6 @@ from __future__ import annotations
 import os
 import platform
 import sys
-import tempfile
 import time
 from pathlib import Path
 
@@ -19,7 +18,7 @@ import jax
 import numpy as np
 
 import ehsjax as ej
-from ehsjax.app import write_json
+from ehsjax.app import json_text, write_json
 
 # loop name -> (plant preset, controller name)
 LOOPS = {
@@ -125,19 +124,12 @@ def check_json_path(path: str | None, flag: str = "--json") -> str | None:
 
 
 def emit(doc: dict, path: str | None = None, *, show: bool = True) -> str:
-    """Write `doc` with `ehsjax.app.write_json` (strict JSON: a non-finite number is
-    written as null and a `notes` entry names its key; atomic) to `path`, or to a
-    temporary file when `path` is None; return the text written and, with `show`, print it
-    on stdout. Called after every section of a long run (`show=False`), an interrupted run
-    keeps what it had."""
-    if path is not None:
-        write_json(path, doc)
-        text = Path(path).read_text()
-    else:
-        with tempfile.TemporaryDirectory() as tmp:
-            out = Path(tmp) / "out.json"
-            write_json(out, doc)
-            text = out.read_text()
+    """`doc` as strict JSON (`ehsjax.app.json_text`: a non-finite number is written as
+    null and a `notes` entry names its key), written atomically to `path` when given
+    (`ehsjax.app.write_json`); returns the text and, with `show`, prints it on stdout.
+    Called after every section of a long run (`show=False`), an interrupted run keeps
+    what it had."""
+    text = write_json(path, doc) if path is not None else json_text(doc)
     if show:
         print(text, flush=True)
     return text

@@ -17,7 +17,7 @@ from ._linear import linearise
 DESIGN_KINDS = ("proposed", "pid", "bsc", "adrc")
 """What [`design`][ehsjax.design] builds."""
 
-# The rule's fixed ratios, each justified in `design`'s docstring.
+# The rule's fixed ratios, each justified on docs/own-plant.md ("The rule, step by step").
 OBSERVER_RATIO = 4.0  # default observer bandwidth / loop bandwidth
 FILTER_RATIO = 5.0  # command-filter bandwidth 1/tau / observer bandwidth
 FINITE_TIME_CROSSOVER = 1e-6  # |z_k| / range_k below which the finite-time term dominates
@@ -214,54 +214,9 @@ def design(plant, kind: str = "proposed", *, bandwidth: float, observer_bandwidt
     - `nodes`: RBF nodes per step (default 7).
     - `label`: the name results and figures give it (default `"<kind> (design rule)"`).
 
-    **The rule** (`n` the order, `r_k` half the range of `x_k`, `c_k` its centre):
-
-    - `kappa_k = w_c` at every step: with `V = sum z_k^2 / 2` the recursion gives
-      `V' <= -2 min(kappa) V` away from the finite-time region, so every error
-      coordinate decays at `w_c` whatever the couplings `g_k`.
-    - `eta_k = kappa_k (1e-6 r_k)^(1 - iota)`, `iota = 3/5`: the finite-time term
-      `eta_k |z_k|^iota` overtakes the linear one only below `|z_k| = 1e-6 r_k`, so it
-      gives finite-time convergence near the origin without setting the bandwidth
-      elsewhere (dimensionally consistent in every step's units).
-    - NDSO: `delta = w_o`, `sigma = 1`, `l_coeff_k = C(n, k) / (g_1 ... g_{k-1})` with
-      the known `g` at the range's centre, so that the observer's error polynomial
-      is `(s + w_o)^n` (the EHS's printed `(3, 3, 1)` is this with `g_2 ~ 1`).
-    - Command filters `tau = 1 / (5 w_o)`: faster than the observer, so the filtered
-      virtual controls lag the loop by far less than a closed-loop time constant.
-    - Step 1, and the steps the plant declares exact (`exact_steps()`, e.g. position
-      -> velocity), get no network, `omega = gamma = lambda = theta0 = 0` (as the
-      paper's step 1). Step 1 always: from `y` alone no observer can tell an unknown
-      `f_1` from `g_1 x_2`; a disturbance estimate there biases `xhat_2` instead, and
-      the limited virtual control then holds the loop off the reference (measured on
-      `ChainPlant((1, 2, 3))` at 20 rad/s: with step-1 estimates the run diverges,
-      without it tracks to 1.0e-4); the feedback rejects what is left of `f_1`.
-      Every other step `k` gets a network on `(y, xhat_2..xhat_k)` of `nodes` centres
-      along the diagonal of the range box (as the paper's), inputs scaled by `r`,
-      width half the centre spacing (in scaled units); `theta0_k = 0.1 w_c r_k` (a
-      tenth of the rate at which `x_k` crosses its range in one time constant),
-      `gamma_k = 0.2 theta0_k w_c / r_k`: at a 1 % error and `phi^T phi = 1`,
-      `theta_hat_k` moves by `theta0_k` in 1000 closed-loop time constants
-      (adaptation well separated in time from the loop and the observer);
-      `lambda_k = 1e-6 w_c` (a leakage that bounds `theta_hat` without biasing it in
-      any run of interest); `omega_k = max(0.1 w_c, 4)` (the disturbance estimate a
-      decade below the loop, above the `(7 + iota)/2` of (72)). The slope of
-      `0.5 theta_hat phi^T phi` in `xhat_k` is then about `0.3 theta0_k / (mu r_k)
-      = 0.18 w_c`, far below `w_o`: the cause of the printed design's divergence
-      (a slope above the observer bandwidth) is excluded by construction.
-    - `vlimit_k = max |x_{k+1}|` over the range (the virtual controls stay in the
-      box), `z_eps = 1e-9 r`.
-    - BSC: the same `kappa`, `eta`, `iota`, filters and limits, with the true model.
-    - ADRC: `omega_o = w_o`, `omega_c = w_c`, `b0 = prod known_g` (its own rule).
-    - PID (`u = Kp e + Ki int e + Kd e'`): from the plant linearised at the
-      equilibrium at the centre of the output range: the highest crossover
-      `w <= w_c` (log grid) where a PID with its integral corner a decade below the
-      crossover (`Ti = 10 / w`) and the derivative supplying the rest of a 60 degree
-      phase margin (at most 60 degrees of lead; none where the plant already has
-      the phase) gives a linearised loop that is stable with a gain margin of 3.
-      Why 3 and not the textbook 2: the linearisation is taken at rest, and on the
-      EHS (paper preset, 4 s paper reference) the PID's loop breaks into a limit
-      cycle at about half the gain the linearisation allows (measured: Kp = 540
-      oscillates at 2.6e-3 m, Kp = 450 tracks at 5.3e-4 m, the linear limit is 1150).
+    **The rule**, each gain with the reason and the measurement behind it:
+    [Your own plant](own-plant.md#the-rule-step-by-step); its ratios are the
+    constants at the top of this module.
 
     **Returns:** the controller (a `Proposed`, `PID`, `Backstepping` or `ADRC`).
 
