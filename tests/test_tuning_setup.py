@@ -23,7 +23,7 @@ def _cliff(w):
 
 @pytest.mark.parametrize("batched", [False, True])
 def test_a_rejected_step_backs_off_halfway_to_the_best_point(batched):
-    opt, _ = optimiser(0.3)
+    opt = optimiser(0.3)
     w0 = jnp.zeros((2, 1)) if batched else jnp.zeros(1)
     seen = []
     best_w, best_j, stopped = iterate(guarded_step(_cliff, opt, batched=batched), w0, opt, lows=np.zeros(1),
@@ -38,7 +38,7 @@ def test_a_rejected_step_backs_off_halfway_to_the_best_point(batched):
 
 
 def test_an_update_to_non_finite_gains_stops_the_run():
-    opt, _ = optimiser(1e6)  # exp(w) overflows after the first step
+    opt = optimiser(1e6)  # exp(w) overflows after the first step
     lines = []
     best_w, best_j, stopped = iterate(guarded_step(lambda w: (-jnp.sum(w), ()), opt, batched=False), jnp.zeros(1),
                                       opt, lows=np.zeros(1), names=["g"], steps=5, learning_rate=1e6,

@@ -43,12 +43,16 @@ from ._spec import Spec
 from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, check_weights
 from ._tuning_setup import (
     TunedGains,
+    describe_optimiser,
     guarded_step,
     iterate,
+    margin_penalty,
+    normalisations,
     optimiser,
     to_constrained,
     to_unconstrained,
     tuned_gains,
+    weighted_terms,
     without_bounds,
 )
 
@@ -265,20 +269,17 @@ def _training_cost(pb: _Problem):
         bad = np.nonzero(~np.asarray(ok0))[0].tolist()
         raise ValueError(f"at the initial gains the training plant(s) {bad} give a rollout that does not finish; "
                          "robust tuning needs a starting point that works on every training plant")
-    norms = (float(np.mean(tr0)), max(float(np.mean(ef0)), 1e-300), max(float(np.mean(ch0)), 1e-300),
-             max(abs(float(ceil0)), 1e-300))
+    norms = normalisations(np.mean(tr0), np.mean(ef0), np.mean(ch0), ceil0)
 
     def cost_fn(w):
         (tr, ef, ch, rms, hinge, smallest, ok), ceiling = terms(w)
-        j_i = (wt.tracking * tr / norms[0] + wt.effort * ef / norms[1]
-               + wt.chattering * ch / norms[2] + s["spec_weight"] * hinge)
+        j_i = weighted_terms(wt, norms, tr, ef, ch) + s["spec_weight"] * hinge
         if s["aggregate"] == "mean":
             j = jnp.mean(j_i)
         else:
             top = jax.lax.stop_gradient(jnp.max(j_i))
             j = top + s["temperature"] * jnp.log(jnp.mean(jnp.exp((j_i - top) / s["temperature"])))
-        loss = (ceil0 - ceiling) / norms[3]
-        j = j + wt.margin * jnp.maximum(loss, 0.0) ** 2
+        j = j + margin_penalty(wt, norms, ceil0, ceiling)
         j = jnp.where(jnp.all(ok), j, jnp.inf)
         return j, (jnp.mean(rms), jnp.min(smallest))
 
@@ -301,7 +302,7 @@ def _descend(pb: _Problem, cost_fn, log):
             log(f"robust iter {it:3d}  cost {j:.4g}  mean rms e {rms:.3e}  worst smooth margin {smallest:.4g}  "
                 f"{'rejected' if not good else ''} ({time.perf_counter() - t_start:.0f} s)")
 
-    opt, _ = optimiser(pb.s["learning_rate"])
+    opt = optimiser(pb.s["learning_rate"])
     best_w, best_j, stopped = iterate(guarded_step(cost_fn, opt, batched=False),
                                       to_unconstrained(pb.gains.initial, lows), opt, lows=lows, names=pb.gains.names,
                                       steps=pb.s["steps"], learning_rate=pb.s["learning_rate"], record=record,
@@ -350,7 +351,7 @@ def _robust_meta(pb: _Problem, norms, tune_wall, best_cost, stopped, initial_cos
         "spec_hinge": f"{s['spec_weight']:g} * sum_c max(0, {s['spec_target']:g} - smooth margin_c)^2 per plant",
         "normalisation_mean_over_training_plants": dict(
             zip(("tracking", "effort", "chattering", "margin"), norms, strict=True)),
-        "optimiser": optimiser(s["learning_rate"])[1],
+        "optimiser": describe_optimiser(s["learning_rate"]),
         "steps": s["steps"],
         "wall_time_s_tuning": tune_wall,
         "best_cost": best_cost,

@@ -28,12 +28,16 @@ from .._plant._base import plant_reference, plant_units
 from ._params import configure
 from ._tuning_setup import (
     TunedGains,
+    describe_optimiser,
     guarded_step,
     iterate,
+    margin_penalty,
+    normalisations,
     optimiser,
     to_constrained,
     to_unconstrained,
     tuned_gains,
+    weighted_terms,
     without_bounds,
 )
 
@@ -263,14 +267,11 @@ def _normalised_cost(pb: _Problem):
     if not bool(ok0[0]):
         raise ValueError("the initial gains give a rollout that does not finish (diverges or exhausts the step "
                          "budget); tuning needs a working starting point")
-    norms = (float(tr0[0]), max(float(ef0[0]), 1e-300), max(float(ch0[0]), 1e-300),
-             max(abs(float(ceil0[0])), 1e-300))
+    norms = normalisations(tr0[0], ef0[0], ch0[0], ceil0[0])
 
     def cost_fn(w):
         tr, ef, ch, rms, ceiling, ok = evaluate(w)
-        loss = (ceil0[0] - ceiling) / norms[3]
-        j = (wt.tracking * tr / norms[0] + wt.effort * ef / norms[1]
-             + wt.chattering * ch / norms[2] + wt.margin * jnp.maximum(loss, 0.0) ** 2)
+        j = weighted_terms(wt, norms, tr, ef, ch) + margin_penalty(wt, norms, ceil0[0], ceiling)
         j = jnp.where(ok, j, jnp.inf)
         return j, (rms, ceiling, ok)
 
@@ -308,19 +309,18 @@ def _descend(pb: _Problem, cost_fn, norms, log) -> TuneResult:
                 f"observer margin ceiling {ceiling[k]:.4g}  rejected {int(np.sum(~good))}/{starts}  "
                 f"({time.perf_counter() - t_start:.0f} s)")
 
-    opt, described = optimiser(pb.learning_rate)
+    opt = optimiser(pb.learning_rate)
     best_w, best_j, stopped = iterate(guarded_step(cost_fn, opt, batched=True), to_unconstrained(pb.inits, lows),
                                       opt, lows=lows, names=names, steps=pb.steps, learning_rate=pb.learning_rate,
                                       record=record, log=log)
     final = np.asarray(to_constrained(jnp.asarray(best_w), lows))
     bs = int(np.argmin(best_j))
-    meta = _tune_meta(pb, norms, described, time.perf_counter() - t_start, float(best_j[bs]), stopped, hist,
-                      events)
+    meta = _tune_meta(pb, norms, time.perf_counter() - t_start, float(best_j[bs]), stopped, hist, events)
     best_gains = {n: float(v) for n, v in zip(names, final[bs], strict=True)}
     return TuneResult(names, pb.inits, final, bs, best_gains, {k: np.stack(v) for k, v in hist.items()}, meta)
 
 
-def _tune_meta(pb: _Problem, norms, optimiser_text, wall, best_cost, stopped, hist, events) -> dict:
+def _tune_meta(pb: _Problem, norms, wall, best_cost, stopped, hist, events) -> dict:
     """How a [`TuneResult`][] was obtained (its `meta`)."""
     return {
         "units": plant_units(pb.plant),
@@ -330,7 +330,7 @@ def _tune_meta(pb: _Problem, norms, optimiser_text, wall, best_cost, stopped, hi
         **pb.options.describe(pb.t1),
         "weights": dataclasses.asdict(pb.weights),
         "normalisation_at_initial_guess": dict(zip(("tracking", "effort", "chattering", "margin"), norms, strict=True)),
-        "optimiser": optimiser_text,
+        "optimiser": describe_optimiser(pb.learning_rate),
         "steps": pb.steps,
         "starts": pb.inits.shape[0],
         "spread": pb.spread,

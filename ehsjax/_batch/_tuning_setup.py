@@ -86,6 +86,27 @@ def tuned_gains(plant, controller, names, *, what: str = "gain to tune") -> Tune
     return TunedGains(names, addresses, x0, lows, {n: why for n, (_, why) in zip(names, bounds, strict=True)})
 
 
+# ---- the cost's scales ---------------------------------------------------------------------
+def normalisations(tracking, effort, chattering, ceiling) -> tuple[float, float, float, float]:
+    """The scales that make the cost terms dimensionless: their values at the initial gains
+    (floored at 1e-300 where a term may be 0: no effort weight, no observer design)."""
+    return (float(tracking), max(float(effort), 1e-300), max(float(chattering), 1e-300),
+            max(abs(float(ceiling)), 1e-300))
+
+
+def weighted_terms(weights, norms, tracking, effort, chattering):
+    """The tracking, effort and chattering terms, each over its scale, weighted by
+    `weights` (a `CostWeights`)."""
+    return (weights.tracking * tracking / norms[0] + weights.effort * effort / norms[1]
+            + weights.chattering * chattering / norms[2])
+
+
+def margin_penalty(weights, norms, ceiling0, ceiling):
+    """`weights.margin` times the squared loss of observer-margin ceiling against its
+    value `ceiling0` at the initial gains, over its scale (no reward for a gain)."""
+    return weights.margin * jnp.maximum((ceiling0 - ceiling) / norms[3], 0.0) ** 2
+
+
 def without_bounds(options):
     """`options` without the divergence event: inside the differentiated rollout a
     diverging start shows as a non-finite cost, and its step is rejected."""
@@ -93,12 +114,16 @@ def without_bounds(options):
 
 
 # ---- the optimiser and one iteration -----------------------------------------------------
-def optimiser(learning_rate: float) -> tuple[optax.GradientTransformation, str]:
-    """Adam on the unconstrained gains, clipped, skipping non-finite updates, and its
-    description for the records."""
-    opt = optax.apply_if_finite(
+def optimiser(learning_rate: float) -> optax.GradientTransformation:
+    """Adam on the unconstrained gains, clipped, skipping non-finite updates (as
+    `describe_optimiser` says in the records)."""
+    return optax.apply_if_finite(
         optax.chain(optax.clip_by_global_norm(1.0), optax.adam(learning_rate)), max_consecutive_errors=10**6)
-    return opt, f"adam(lr={learning_rate}) + clip_by_global_norm(1) + skip non-finite"
+
+
+def describe_optimiser(learning_rate: float) -> str:
+    """What `optimiser(learning_rate)` is, for a record's `meta`."""
+    return f"adam(lr={learning_rate}) + clip_by_global_norm(1) + skip non-finite"
 
 
 def guarded_step(cost_fn, opt, *, batched: bool):
