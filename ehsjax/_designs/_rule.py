@@ -10,7 +10,7 @@ import numpy as np
 
 from .._controller import ADRC, PID, AbstractController, Backstepping, Proposed
 from .._core._rbf import GaussianRBF
-from .._core._validate import check_integer, check_real, concrete
+from .._core._validate import check_integer, check_real, concrete, is_integer
 from .._plant._base import check_known_g_on_range, check_plant
 from ._linear import linearise
 
@@ -75,7 +75,7 @@ def _check_design_inputs(plant, lo, hi, bandwidth, reference):
 
 def _exact_steps(plant) -> set[int]:
     steps = set(plant.exact_steps())
-    bad = [k for k in steps if not (isinstance(k, int) and 1 <= k <= plant.order)]
+    bad = [k for k in steps if not (is_integer(k) and 1 <= k <= plant.order)]
     if bad:
         raise ValueError(f"{type(plant).__name__}.exact_steps() must give steps in 1..{plant.order}; got {bad}")
     # Step 1 is always treated so: from y alone no observer can tell an unknown f_1 from
