@@ -15,9 +15,26 @@ REP = "docs/reproduce_metrics_paper_t6.json"
 REP_OLD = "docs/reproduce_metrics_paper_t6_before_stall_check.json"  # the same run before the stall check
 TUNED = "docs/tuned_proposed_revised.json"
 NB01 = "notebooks/01_reproduce_paper.ipynb"
+INNER = "docs/inner_steps.json"
 
 # (document, quoted text, kept file, key, formatting of the file's value -> the quoted number)
 QUOTES = [
+    ("docs/benchmarks.md", "| `diffrax.Dopri8` + `PIDController` | 44.7 | 22.6 |", INNER,
+     "one_configuration.diffrax Dopri8 + PIDController.cpu_us_per_config_step", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `diffrax.Dopri8` + `PIDController` | 44.7 | 22.6 |", INNER,
+     "batch_64.diffrax Dopri8 + PIDController.cpu_us_per_config_step", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `BlockDopri8`, stages in a `fori_loop` | 64.8 | 23.4 |", INNER,
+     "one_configuration.BlockDopri8, stages in a fori_loop.cpu_us_per_config_step", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `BlockDopri8`, stages in a `fori_loop` | 64.8 | 23.4 |", INNER,
+     "batch_64.BlockDopri8, stages in a fori_loop.cpu_us_per_config_step", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `BlockDopri8`, stages written out | 202.8 | 17.8 |", INNER,
+     "one_configuration.BlockDopri8, stages unrolled.cpu_us_per_config_step", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `BlockDopri8`, stages written out | 202.8 | 17.8 |", INNER,
+     "batch_64.BlockDopri8, stages unrolled.cpu_us_per_config_step", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "compiles in 152 s instead of 28 s", INNER,
+     "one_configuration.BlockDopri8, stages unrolled.first_call_s", lambda v: f"{v:.0f}"),
+    ("docs/benchmarks.md", "compiles in 152 s instead of 28 s", INNER,
+     "one_configuration.diffrax Dopri8 + PIDController.first_call_s", lambda v: f"{v:.0f}"),
     ("README.md", "tracks the reference to\n4.6e-7 m", REP, "controllers.proposed_revised.max_abs_error_steady",
      lambda v: f"{v:.1e}".replace("e-07", "e-7")),
     ("docs/results.md", "| 34 225 (to 0.003 s, stalled)", REP, "controllers.proposed.num_steps",
