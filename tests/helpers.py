@@ -1,9 +1,17 @@
+"""What several test files share: random closed-loop states, time derivatives along the
+flow, a chain-plant controller, the tuning cost, a file written for the CLI, and the
+check that the CLI refuses an input (exit code 2, a message naming the value)."""
+
+import math
+
 import jax
 import jax.numpy as jnp
-import numpy as np
 
 import ehsjax as ej
+from ehsjax._app._cli import main
 from ehsjax._loop._continuous import vector_field
+from ehsjax._loop._options import metric_grid
+from ehsjax.lowlevel import resolve, rollout_terms
 
 
 def random_state(key, plant, controller, reference, scale=0.3):
@@ -28,9 +36,6 @@ def chain_proposed(n, **kw):
     for k in range(1, n):
         c = jnp.stack([jnp.linspace(-2, 2, 5)] * (k + 1))
         bases.append(ej.GaussianRBF(tuple(range(k + 1)), c, 1.0))
-    binom = [float(np.math.comb(n, k)) if hasattr(np, "math") else 1.0 for k in range(1, n + 1)]
-    import math
-
     binom = [float(math.comb(n, k)) for k in range(1, n + 1)]
     args = dict(
         kappa=[4.0] * n, eta=[0.5] * n, gamma=[0.0] + [0.5] * (n - 1), lam=[0.0] + [0.1] * (n - 1),
@@ -39,3 +44,40 @@ def chain_proposed(n, **kw):
     )
     args.update(kw)
     return ej.Proposed(**args)
+
+
+def zero_f(x):
+    """The drift of a chain with zero `f` (a `ChainPlant(f=zero_f)`)."""
+    return jnp.zeros_like(x)
+
+
+def tuning_cost(plant, controller, names, t1, options, ts_dt=5e-4):
+    """`f(values) -> (log tracking cost, ok)` of `tune`'s rollout (`rollout_terms`) at the
+    gains `names`, on the paper's reference, steady window `[t1/2, t1]`."""
+    spec = tuple(resolve(plant, controller, names))
+    ts = jnp.asarray(metric_grid(t1, ts_dt))
+    ref = ej.paper_reference()
+
+    def f(v):
+        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, options, (t1 / 2, t1))
+        return jnp.log(tr), ok
+
+    return f
+
+
+def write_file(tmp_path, name, text) -> str:
+    """`text` (str or bytes) written to `tmp_path / name`; returns the path as a string."""
+    p = tmp_path / name
+    p.write_text(text) if isinstance(text, str) else p.write_bytes(text)
+    return str(p)
+
+
+def refused(capsys, argv, *words) -> str:
+    """Run the CLI on `argv`: it must exit with code 2 and name every one of `words` on
+    stderr. Returns stderr."""
+    code = main(argv)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    for w in words:
+        assert w in err, (w, err)
+    return err

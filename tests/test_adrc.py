@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import zero_f
 
 import ehsjax as ej
 
@@ -69,16 +70,12 @@ def test_held_rates_drive_the_eso_with_the_held_input():
 # ---- a chain with known constant g and zero f ------------------------------------------------
 
 
-def _zero_f(x):
-    return jnp.zeros_like(x)
-
-
 G, D = (1.0, 2.0, 0.5), (0.1, -0.2, 0.5)
 
 
 @pytest.fixture(scope="module")
 def chain_runs():
-    plant = ej.ChainPlant(g=G, d=D, f=_zero_f)
+    plant = ej.ChainPlant(g=G, d=D, f=zero_f)
     ref = ej.SineSumReference(0.0, [0.5], [0.2])
     return {bs: ej.simulate(plant, ej.ADRC(omega_o=40.0, omega_c=10.0, b0_scale=bs), ref, t1=6.0)
             for bs in (1.0, 1.25)}

@@ -13,6 +13,7 @@ import stat
 
 import numpy as np
 import pytest
+from helpers import refused, write_file
 
 import ehsjax as ej
 from ehsjax._app import _io
@@ -44,21 +45,6 @@ def tripwires(monkeypatch):
     monkeypatch.setattr(_reproduce, "run_reproduce", trip)
 
 
-def _write(tmp_path, name, text):
-    p = tmp_path / name
-    p.write_text(text) if isinstance(text, str) else p.write_bytes(text)
-    return str(p)
-
-
-def _refused(capsys, argv, *words):
-    code = main(argv)
-    err = capsys.readouterr().err
-    assert code == 2, err
-    for w in words:
-        assert w in err, (w, err)
-    return err
-
-
 def _listing(tmp_path):
     return sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
 
@@ -84,26 +70,26 @@ def _out_cases(tmp_path, ext):
 def test_bad_out_paths_refused_before_computing(tmp_path, capsys, command, extra):
     for out, word in _out_cases(tmp_path, ".npz"):
         before = _listing(tmp_path)
-        _refused(capsys, [command, *extra, "--out", out], "--out", word)
+        refused(capsys, [command, *extra, "--out", out], "--out", word)
         assert _listing(tmp_path) == before
 
 
 def test_tune_out_and_plot_paths(tmp_path, capsys):
     for out, word in _out_cases(tmp_path, ".json"):
-        _refused(capsys, ["tune", "--controller", "pid", "--params", "Kp", "--out", out], "--out", word)
-    _refused(capsys, ["tune", "--controller", "pid", "--params", "Kp", "--out", str(tmp_path / "t.json"),
+        refused(capsys, ["tune", "--controller", "pid", "--params", "Kp", "--out", out], "--out", word)
+    refused(capsys, ["tune", "--controller", "pid", "--params", "Kp", "--out", str(tmp_path / "t.json"),
                       "--plot", str(tmp_path / "nope" / "t.png")], "--plot", "does not exist")
     assert not (tmp_path / "t.json").exists()
 
 
 @pytest.mark.skipif(ROOT, reason="root can write into a read-only folder")
-def test_unwritable_folder_refused(tmp_path, capsys):
+def test_unwritable_folderrefused(tmp_path, capsys):
     ro = tmp_path / "ro"
     ro.mkdir()
     ro.chmod(0o500)
     try:
-        _refused(capsys, ["simulate", "--controller", "pid", "--out", str(ro / "x.npz")], "not writable")
-        _refused(capsys, ["reproduce", "--out", str(ro / "rep")], "not writable")
+        refused(capsys, ["simulate", "--controller", "pid", "--out", str(ro / "x.npz")], "not writable")
+        refused(capsys, ["reproduce", "--out", str(ro / "rep")], "not writable")
     finally:
         ro.chmod(0o700)
     assert list(ro.iterdir()) == []
@@ -119,16 +105,16 @@ def test_unwritable_folder_refused(tmp_path, capsys):
 def test_side_outputs_checked_before_the_npz_is_written(tmp_path, capsys, command, args, flag):
     out = tmp_path / "o.npz"
     args = [a.format(missing=tmp_path / "missing", tmp=tmp_path) for a in args]
-    _refused(capsys, [command, *args, "--t1", "0.2", "--out", str(out)], flag)
+    refused(capsys, [command, *args, "--t1", "0.2", "--out", str(out)], flag)
     assert _listing(tmp_path) == []
 
 
 # ---- reproduce: --out is a folder, created only after validation --------------------------
 def test_reproduce_out_folder(tmp_path, capsys):
     (tmp_path / "afile").write_text("x")
-    _refused(capsys, ["reproduce", "--out", str(tmp_path / "afile")], "afile", "existing file")
-    _refused(capsys, ["reproduce", "--out", str(tmp_path / "a" / "b")], "does not exist")
-    _refused(capsys, ["reproduce", "--out", str(tmp_path / "afile" / "b")], "is a file")
+    refused(capsys, ["reproduce", "--out", str(tmp_path / "afile")], "afile", "existing file")
+    refused(capsys, ["reproduce", "--out", str(tmp_path / "a" / "b")], "does not exist")
+    refused(capsys, ["reproduce", "--out", str(tmp_path / "afile" / "b")], "is a file")
     assert _listing(tmp_path) == ["afile"]
 
 
@@ -141,9 +127,9 @@ def test_reproduce_out_folder(tmp_path, capsys):
     ("--reference", '{"offset": 0.45, "sines": [{"amplitude": 0.2, "frequency_hz": 0.5}]}', ["range", "0.65"]),
 ])
 def test_reproduce_bad_inputs_create_nothing(tmp_path, capsys, flag, content, words):
-    path = _write(tmp_path, "g.json", content)
+    path = write_file(tmp_path, "g.json", content)
     out = tmp_path / "rep"
-    _refused(capsys, ["reproduce", "--out", str(out), "--t1", "0.1", flag, path], *words)
+    refused(capsys, ["reproduce", "--out", str(out), "--t1", "0.1", flag, path], *words)
     assert not out.exists()
 
 
@@ -151,10 +137,10 @@ def test_reproduce_missing_files_are_named(tmp_path, capsys):
     out = tmp_path / "rep"
     for flag in ("--reference", "--gains", "--plant"):
         missing = str(tmp_path / f"missing{flag[2:]}.json")
-        _refused(capsys, ["reproduce", "--out", str(out), flag, missing], missing, "does not exist")
+        refused(capsys, ["reproduce", "--out", str(out), flag, missing], missing, "does not exist")
     folder = tmp_path / "afolder.json"
     folder.mkdir()
-    _refused(capsys, ["reproduce", "--out", str(out), "--gains", str(folder)], "afolder.json", "folder")
+    refused(capsys, ["reproduce", "--out", str(out), "--gains", str(folder)], "afolder.json", "folder")
     assert not out.exists()
 
 
@@ -179,13 +165,13 @@ def test_run_reproduce_validates_before_creating_the_folder(tmp_path):
 ])
 def test_absurd_horizon_refused_with_the_memory_it_needs(tmp_path, capsys, argv):
     argv = [a.format(tmp=tmp_path) for a in argv]
-    err = _refused(capsys, argv, "--t1", "1e+09", "TiB", "2 GiB")
+    err = refused(capsys, argv, "--t1", "1e+09", "TiB", "2 GiB")
     assert "shorten --t1" in err
     assert _listing(tmp_path) == []
 
 
 def test_one_huge_sweep_axis_refused_before_allocating(tmp_path, capsys):
-    _refused(capsys, ["sweep", "--controller", "pid", "--param", "Kp=1:2:1000000000", "--out",
+    refused(capsys, ["sweep", "--controller", "pid", "--param", "Kp=1:2:1000000000", "--out",
                       str(tmp_path / "s.npz")], "Kp", "1000000000", "limit")
     with pytest.raises(ValueError, match="limit"):
         parse_range("Kp=1:2:1000000000")
@@ -200,11 +186,11 @@ def test_one_huge_sweep_axis_refused_before_allocating(tmp_path, capsys):
 
 def test_long_batched_runs_need_yes_and_say_how_long(tmp_path, capsys):
     out = str(tmp_path / "s.npz")
-    err = _refused(capsys, ["sweep", "--controller", "pid", "--param", "Kp=400:600:10000", "--param",
+    err = refused(capsys, ["sweep", "--controller", "pid", "--param", "Kp=400:600:10000", "--param",
                             "Ki=1e3:1e4:1000", "--out", out], "--yes", "days", "10000000 configurations",
                    "per configuration per simulated second")
     assert "10-minute" in err
-    _refused(capsys, ["montecarlo", "--controller", "proposed-revised", "--samples", "100000", "--out", out],
+    refused(capsys, ["montecarlo", "--controller", "proposed-revised", "--samples", "100000", "--out", out],
              "--yes", "100000 configurations")
     # With --yes it goes on (to the tripwire): the expected time is printed first.
     with pytest.raises(Computed):
@@ -236,7 +222,7 @@ def test_small_runs_print_the_expected_time(tmp_path, capsys):
 def test_tune_bad_numbers_and_names(tmp_path, capsys, extra, words):
     out = tmp_path / "t.json"
     argv = ["tune", "--controller", "pid", "--params", "Kp", "--t1", "0.2", "--out", str(out)]
-    _refused(capsys, argv + extra, *words)
+    refused(capsys, argv + extra, *words)
     assert not out.exists()
 
 
@@ -272,12 +258,12 @@ def test_tune_library_refuses_bad_numbers():
 ])
 def test_batch_bad_numbers_and_names(tmp_path, capsys, command, extra, words):
     out = tmp_path / "o.npz"
-    _refused(capsys, [command, "--controller", "pid", "--t1", "0.2", *extra, "--out", str(out)], *words)
+    refused(capsys, [command, "--controller", "pid", "--t1", "0.2", *extra, "--out", str(out)], *words)
     assert _listing(tmp_path) == []
 
 
 def test_sweep_gain_out_of_range_names_the_gain(tmp_path, capsys):
-    _refused(capsys, ["sweep", "--controller", "proposed-revised", "--param", "gamma2=-1:2:2", "--t1", "0.2",
+    refused(capsys, ["sweep", "--controller", "proposed-revised", "--param", "gamma2=-1:2:2", "--t1", "0.2",
                       "--out", str(tmp_path / "s.npz")], "gamma2", "-1")
 
 
@@ -290,18 +276,18 @@ def test_sweep_gain_out_of_range_names_the_gain(tmp_path, capsys):
     ("pid", '{"Kp": NaN}', ["Kp", "nan"]),
 ])
 def test_gain_errors_name_gain_value_and_controller(tmp_path, capsys, controller, gains, words):
-    g = _write(tmp_path, "g.json", gains)
+    g = write_file(tmp_path, "g.json", gains)
     out = tmp_path / "o.npz"
-    _refused(capsys, ["simulate", "--controller", controller, "--gains", g, "--out", str(out)], *words)
+    refused(capsys, ["simulate", "--controller", controller, "--gains", g, "--out", str(out)], *words)
     assert not out.exists()
 
 
 def test_binary_and_folder_input_files_are_named(tmp_path, capsys):
     out = tmp_path / "o.npz"
-    b = _write(tmp_path, "bin.json", bytes(range(256)))
+    b = write_file(tmp_path, "bin.json", bytes(range(256)))
     for flag in ("--gains", "--plant", "--reference"):
-        _refused(capsys, ["simulate", "--controller", "pid", flag, b, "--out", str(out)], "bin.json", "not a text")
-    _refused(capsys, ["simulate", "--controller", "pid", "--reference", str(tmp_path / "nope.json"),
+        refused(capsys, ["simulate", "--controller", "pid", flag, b, "--out", str(out)], "bin.json", "not a text")
+    refused(capsys, ["simulate", "--controller", "pid", "--reference", str(tmp_path / "nope.json"),
                       "--out", str(out)], "nope.json", "does not exist")
     with pytest.raises(ValueError, match="nope.json"):
         SineSumReference.from_json(tmp_path / "nope.json")
@@ -318,16 +304,16 @@ def test_binary_and_folder_input_files_are_named(tmp_path, capsys):
     ({"x0": 0.6}, ["x0", "0.6"]),
     ({"x0": -0.01}, ["x0", "-0.01"]),
 ])
-def test_physically_invalid_plants_refused(tmp_path, capsys, overrides, words):
+def test_physically_invalid_plantsrefused(tmp_path, capsys, overrides, words):
     with pytest.raises(ValueError) as e:
         ej.ehs_preset("paper", **overrides)
     for w in words:
         assert w in str(e.value)
     with pytest.raises(ValueError):
         ej.make_plant("ehs-valve", "paper", **overrides)
-    p = _write(tmp_path, "p.json", json.dumps(overrides))
+    p = write_file(tmp_path, "p.json", json.dumps(overrides))
     out = tmp_path / "o.npz"
-    _refused(capsys, ["simulate", "--controller", "pid", "--plant", p, "--out", str(out)], "p.json", *words)
+    refused(capsys, ["simulate", "--controller", "pid", "--plant", p, "--out", str(out)], "p.json", *words)
     assert not out.exists()
 
 
@@ -350,12 +336,12 @@ def test_plausibility_checks_skip_traced_values():
      ["0.55", "range"]),
     ({"offset": 0.25, "sines": [{"amplitude": 0.01, "frequency_hz": 500}]}, ["500", "50 Hz"]),
 ])
-def test_reference_outside_the_stroke_refused(tmp_path, capsys, ref, words):
-    r = _write(tmp_path, "r.json", json.dumps(ref))
+def test_reference_outside_the_strokerefused(tmp_path, capsys, ref, words):
+    r = write_file(tmp_path, "r.json", json.dumps(ref))
     out = tmp_path / "o.npz"
     for command, extra in (("simulate", []), ("sweep", ["--param", "Kp=400:600:2"]),
                            ("montecarlo", ["--samples", "2"])):
-        _refused(capsys, [command, "--controller", "pid", "--reference", r, *extra, "--out", str(out)], *words)
+        refused(capsys, [command, "--controller", "pid", "--reference", r, *extra, "--out", str(out)], *words)
     assert not out.exists()
 
 
@@ -440,9 +426,9 @@ def test_check_output_helpers(tmp_path):
 
 def test_unwritable_folder_refused_even_as_root(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(_io.os, "access", lambda path, mode: False)
-    _refused(capsys, ["simulate", "--controller", "pid", "--out", str(tmp_path / "x.npz")], "not writable")
-    _refused(capsys, ["reproduce", "--out", str(tmp_path / "rep")], "not writable")
-    _refused(capsys, ["sweep", "--controller", "pid", "--param", "Kp=1:2:2", "--out", str(tmp_path / "s.npz")],
+    refused(capsys, ["simulate", "--controller", "pid", "--out", str(tmp_path / "x.npz")], "not writable")
+    refused(capsys, ["reproduce", "--out", str(tmp_path / "rep")], "not writable")
+    refused(capsys, ["sweep", "--controller", "pid", "--param", "Kp=1:2:2", "--out", str(tmp_path / "s.npz")],
              "not writable")
     assert _listing(tmp_path) == []
 

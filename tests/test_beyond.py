@@ -7,33 +7,29 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import zero_f
 
 import ehsjax as ej
+from ehsjax import EHSValve, ehs_valve_preset, valve_proposed
 from ehsjax._batch._montecarlo import (
     MC_PARAMETERS,
     check_montecarlo,
     montecarlo,
     parameter_box,
 )
-from ehsjax import EHSValve, ehs_valve_preset, valve_proposed
 from ehsjax._loop._sampled import sampled_batch, simulate_sampled
-
 
 OPT25 = ej.Options(metric_dt=2.5e-3)
 
 
 # ---- sampled data ----------------------------------------------------------------------
-def _zero_f(x):
-    return jnp.zeros_like(x)
-
-
 G, D, X0 = (1.0, 2.0), (0.0, 0.5), (0.1, 0.0)
 KP, KI, KD, R = 3.0, 1.0, 0.5, 0.3
 
 
 @pytest.fixture(scope="module")
 def linear_loop():
-    plant = ej.ChainPlant(G, D, X0, f=_zero_f)  # x1' = x2, x2' = 2 u + 0.5
+    plant = ej.ChainPlant(G, D, X0, f=zero_f)  # x1' = x2, x2' = 2 u + 0.5
     ref = ej.SineSumReference(R, 0.0, 0.0)  # constant 0.3
     return plant, ej.PID(KP, KI, KD), ref
 

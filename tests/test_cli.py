@@ -4,6 +4,7 @@ import json
 
 import numpy as np
 import pytest
+from helpers import refused, write_file
 
 from ehsjax._app._cli import main
 from ehsjax._loop._options import DEFAULT_SOLVER
@@ -35,12 +36,6 @@ def test_simulate_proposed_saves_estimates(tmp_path):
     assert d["xhat"].shape == (d["t"].shape[0], 3)
 
 
-def _write(tmp_path, name, text):
-    p = tmp_path / name
-    p.write_text(text)
-    return str(p)
-
-
 @pytest.mark.parametrize(
     "extra, word",
     [
@@ -53,21 +48,20 @@ def _write(tmp_path, name, text):
 def test_bad_simulate_input_exit_2(tmp_path, capsys, extra, word):
     out = tmp_path / "x.npz"
     argv = ["simulate", "--controller", "pid", "--t1", "0.2", "--out", str(out)] + extra
-    assert main(argv) == 2
-    assert word in capsys.readouterr().err
+    refused(capsys, argv, word)
     assert not out.exists()
 
 
 def test_bad_files_exit_2(tmp_path, capsys):
     out = tmp_path / "x.npz"
     cases = [
-        ("--gains", _write(tmp_path, "g1.json", '{"kappa9": 1.0}'), "kappa9"),
-        ("--gains", _write(tmp_path, "g2.json", '{"Kp": "big"}'), "Kp"),
-        ("--gains", _write(tmp_path, "g3.json", "{not json"), "JSON"),
-        ("--plant", _write(tmp_path, "p1.json", '{"m": 0.0}'), "m"),
-        ("--plant", _write(tmp_path, "p2.json", '{"beta": -1}'), "beta"),
-        ("--plant", _write(tmp_path, "p3.json", '{"mass": 1}'), "mass"),
-        ("--reference", _write(tmp_path, "r.json", '{"offset": 0.2, "sines": []}'), "sines"),
+        ("--gains", write_file(tmp_path, "g1.json", '{"kappa9": 1.0}'), "kappa9"),
+        ("--gains", write_file(tmp_path, "g2.json", '{"Kp": "big"}'), "Kp"),
+        ("--gains", write_file(tmp_path, "g3.json", "{not json"), "JSON"),
+        ("--plant", write_file(tmp_path, "p1.json", '{"m": 0.0}'), "m"),
+        ("--plant", write_file(tmp_path, "p2.json", '{"beta": -1}'), "beta"),
+        ("--plant", write_file(tmp_path, "p3.json", '{"mass": 1}'), "mass"),
+        ("--reference", write_file(tmp_path, "r.json", '{"offset": 0.2, "sines": []}'), "sines"),
         ("--gains", str(tmp_path / "missing.json"), "does not exist"),
     ]
     for flag, path, word in cases:
@@ -77,7 +71,7 @@ def test_bad_files_exit_2(tmp_path, capsys):
 
 
 def test_bad_iota_in_gains(tmp_path, capsys):
-    g = _write(tmp_path, "g.json", '{"iota": "2/3"}')
+    g = write_file(tmp_path, "g.json", '{"iota": "2/3"}')
     assert main(["simulate", "--controller", "bsc", "--t1", "0.1", "--gains", g, "--out", str(tmp_path / "o.npz")]) == 2
     assert "iota" in capsys.readouterr().err
 
@@ -111,7 +105,7 @@ def test_failed_run_writes_strict_json_with_the_umask(tmp_path, capsys):
     import os
     import stat
 
-    p = _write(tmp_path, "p.json", '{"Fext": 2000.0}')
+    p = write_file(tmp_path, "p.json", '{"Fext": 2000.0}')
     out = tmp_path / "f.npz"
     old = os.umask(0o022)
     try:

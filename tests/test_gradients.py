@@ -4,14 +4,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import tuning_cost
 
 import ehsjax as ej
-from ehsjax._loop._options import metric_grid
-from ehsjax._designs import make_controller
 from ehsjax._batch._params import resolve
 from ehsjax._batch._tune import rollout_terms, tune
 from ehsjax._batch._tuning_setup import lower_bound
-
+from ehsjax._designs import make_controller
+from ehsjax._loop._options import metric_grid
 
 # Finite differences of an adaptive solve are only as good as its tolerance: compare
 # gradients on a tight one, so a mismatch is the gradient's and not the solver's.
@@ -19,15 +19,8 @@ GRAD_OPTIONS = ej.Options(solver=ej.Solver("dopri8", dt=1e-7, rtol=1e-11, atol=1
 
 
 def _cost(plant, controller, names, t1, ts_dt=5e-4):
-    spec = tuple(resolve(plant, controller, names))
-    ts = jnp.asarray(metric_grid(t1, ts_dt))
-    ref = ej.paper_reference()
-
-    def f(v):
-        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, GRAD_OPTIONS, (t1 / 2, t1))
-        return jnp.log(tr)
-
-    return f
+    cost = tuning_cost(plant, controller, names, t1, GRAD_OPTIONS, ts_dt)
+    return lambda v: cost(v)[0]
 
 
 def _fd(f, v, i, rel=1e-4):

@@ -23,14 +23,12 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import tuning_cost
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
 
 import ehsjax as ej
-from ehsjax._batch._params import resolve
 from ehsjax._batch._sweep import sweep
-from ehsjax._batch._tune import rollout_terms
-from ehsjax._loop._options import metric_grid
 
 SETTINGS = dict(deadline=None, database=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 PLANT_PARAMS = ("m", "beta", "Ct", "b1", "b2", "Fext", "V10", "V20", "kt", "A1", "A2", "Ps")
@@ -106,15 +104,7 @@ _OPTIONS = ej.Options(bounds=ej.Bounds(enabled=False))
 
 
 def _cost(controller, names, t1=T1_GRAD):
-    spec = tuple(resolve(NOMINAL, controller, names))
-    ts = jnp.asarray(metric_grid(t1, 5e-4))
-    ref = ej.paper_reference()
-
-    def f(v):
-        tr, ef, ch, rms, ceiling, ok = rollout_terms(NOMINAL, controller, spec, v, ref, t1, ts, _OPTIONS, (t1 / 2, t1))
-        return jnp.log(tr), ok
-
-    return f
+    return tuning_cost(NOMINAL, controller, names, t1, _OPTIONS)
 
 
 _PID_COST = _cost(ej.PID(), ["Kp", "Ki", "Kd"])
