@@ -300,34 +300,43 @@ def scipy_peers(search_t1, t1, methods, rtols, budget_search, budget, ref_short,
 
 
 # ---- the compiled peer ---------------------------------------------------------------------
-def compiled_peer(t1, ts, e_ref, rtols):
-    """numbalsoda's LSODA and DOP853 on a numba version of numpy_peer's proposed loop."""
+def _compiled_loop():
+    """The compiled peer's pieces: `(numba, rhs_c, z0, S, data, core, y0, pp, gains, c)` for numbalsoda (a
+    numba `cfunc` of numpy_peer's proposed loop in `z = y / S`), or a `str` saying why it is skipped."""
     try:
         import numba as nb
-        from numbalsoda import dop853, lsoda, lsoda_sig
+        from numbalsoda import lsoda_sig
     except ImportError as e:
         msg = f"skipped: numbalsoda + numba not installed ({e}); pip install -e '.[peers]'"
         log(f"[compiled peer] {msg}")
-        return {"status": msg}
+        return msg
     plant, controller, reference = make_loop("proposed-revised")
     pp, gains = peer.peer_parameters(plant, controller, reference)
     c = peer.prepare(gains, "proposed-revised")
     S = peer.state_scale(plant, controller, reference, "proposed-revised")
     if c["n"] != 3 or len(gains["reference"]["sines"]) != 1:
-        return {"status": "skipped: the numba loop is written for n = 3 and one sine"}
-    t0 = time.perf_counter()
+        return "skipped: the numba loop is written for n = 3 and one sine"
     core, data = _numba_proposed(nb, pp, c, S)
 
     @nb.cfunc(lsoda_sig)
     def rhs_c(t, z_, dz_, d_):
-        z = nb.carray(z_, (18,))
-        dz = nb.carray(dz_, (18,))
-        d = nb.carray(d_, (data.shape[0],))
-        core(t, z, d, dz)
+        core(t, nb.carray(z_, (18,)), nb.carray(d_, (data.shape[0],)), nb.carray(dz_, (18,)))
 
+    y0 = peer.initial_state(pp, gains, "proposed-revised")
+    return nb, rhs_c, y0 / S, S, data, core, y0, pp, gains, c
+
+
+def compiled_peer(t1, ts, e_ref, rtols):
+    """numbalsoda's LSODA and DOP853 on a numba version of numpy_peer's proposed loop."""
+    t0 = time.perf_counter()
+    loop = _compiled_loop()
+    if isinstance(loop, str):
+        return {"status": loop}
+    from numbalsoda import dop853, lsoda
+
+    _, rhs_c, z0, S, data, core, y0, pp, gains, _ = loop
     # check against numpy_peer at the initial state and random physical states
     rng = np.random.default_rng(1)
-    y0 = peer.initial_state(pp, gains, "proposed-revised")
     worst = 0.0
     for k in range(200):
         y = y0 if k == 0 else y0 + S * rng.normal(size=18) * rng.choice([1e-3, 0.1, 1.0])
@@ -339,7 +348,6 @@ def compiled_peer(t1, ts, e_ref, rtols):
         worst = max(worst, float(np.max(np.abs(out * S - a) / (np.abs(a) + 1e-12 * np.max(np.abs(a)) + 1e-300))))
     compile_s = time.perf_counter() - t0
     log(f"[compiled peer] numba RHS vs numpy_peer, 200 states: max relative difference {worst:.1e}")
-    z0 = y0 / S
     x1d = np.array([peer.reference(t, gains["reference"])[0] for t in ts])
     rows = []
     for name, solver in (("numbalsoda LSODA", lsoda), ("numbalsoda DOP853", dop853)):
@@ -581,34 +589,93 @@ def summary_table(t1, n_batch, repeat, seed, with_compiled=True, with_scipy=True
     if with_compiled:
         cp = _compiled_rows(t1, ts_m, e_ref, ts_fd, names, repeat)
         rows.update(cp)
+    rows.update(_matched_rows(t1, n_batch, repeat, seed, e_ref, ts_m, with_compiled))
     return {"loop": "proposed-revised", "preset": "paper", "t1": t1, "solver": ej.DEFAULT_SOLVER.describe(),
             "reference": {"solver": ej.REFERENCE_SOLVER.describe(), "steps": ref.stats["num_steps"]},
             "tuning_cost": "log(mean e^2 over [t1/2, t1]) on a 5e-4 s grid, no divergence bounds", "rows": rows}
 
 
-def _compiled_rows(t1, ts_m, e_ref, ts_fd, names, repeat):
-    try:
-        import numba as nb
-        from numbalsoda import lsoda, lsoda_sig
-    except ImportError as e:
-        msg = f"skipped: numbalsoda + numba not installed ({e}); pip install -e '.[peers]'"
-        log(f"[compiled peer] {msg}")
-        return {"compiled peer (numba + numbalsoda LSODA)": {"status": msg}}
+MATCHED_RTOLS = (1e-6, 1e-7, 1e-8, 1e-9)  # loosest first
+
+
+def _loosest(rtols, error_of):
+    """The loosest rtol whose error against the tight reference is within WITHIN, with
+    every tried setting's error (None: none of them)."""
+    tried = {}
+    for r in rtols:
+        tried[f"{r:g}"] = err = error_of(r)
+        if err is not None and err <= WITHIN:
+            return r, tried
+    return None, tried
+
+
+def _matched_rows(t1, n_batch, repeat, seed, e_ref, ts_m, with_compiled):
+    """ehsjax (Dopri8) and the compiled peer (LSODA) each at the loosest rtol of
+    MATCHED_RTOLS that keeps this loop's error signal within WITHIN of the tight
+    reference (searched on the same horizon), then timed: the comparison at matched
+    accuracy rather than at each solver's default."""
     plant, controller, reference = make_loop("proposed-revised")
-    pp, gains = peer.peer_parameters(plant, controller, reference)
-    c = peer.prepare(gains, "proposed-revised")
-    S = peer.state_scale(plant, controller, reference, "proposed-revised")
-    core, data = _numba_proposed(nb, pp, c, S)
 
-    @nb.cfunc(lsoda_sig)
-    def rhs_c(t, z_, dz_, d_):
-        z = nb.carray(z_, (18,))
-        dz = nb.carray(dz_, (18,))
-        d = nb.carray(d_, (data.shape[0],))
-        core(t, z, d, dz)
+    def opts(r):
+        return ej.Options(solver=ej.Solver("dopri8", dt=1e-7, rtol=r, atol=r))
 
-    y0 = peer.initial_state(pp, gains, "proposed-revised")
-    z0 = y0 / S
+    def err_ehsjax(r):
+        s = ej.simulate(plant, controller, reference, t1=t1, options=opts(r), save_dt=t1)
+        return float(np.max(np.abs(s.error_metric - e_ref))) if s.result == 0 else None
+
+    rows = {}
+    r_e, tried = _loosest(MATCHED_RTOLS, err_ehsjax)
+    if r_e is not None:
+        params = sample_gains(controller, SWEPT["proposed-revised"], n_batch, seed)
+        kw = dict(t1=t1, chunk_size=n_batch, progress=None, with_margins=False, options=opts(r_e))
+        ej.sweep(plant, controller, params, reference, **kw)  # compile
+        res, w, c, _ = _timed(lambda: ej.sweep(plant, controller, params, reference, **kw), 1)
+        rows[f"matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within {WITHIN:g} m "
+             f"({n_batch} configurations, per configuration)"] = {
+            "wall_s": w / n_batch, "cpu_s": c / n_batch, "rtol": r_e, "errors_by_rtol_m": tried,
+            "n_success": int(np.sum(res.result == 0)), "steps_per_config_median": float(np.median(res.num_steps))}
+    if with_compiled:
+        rows.update(_compiled_matched(t1, ts_m, e_ref, repeat))
+    return rows
+
+
+def _compiled_matched(t1, ts_m, e_ref, repeat):
+    loop = _compiled_loop()
+    if isinstance(loop, str):
+        return {"matched accuracy: compiled peer": {"status": loop}}
+    from numbalsoda import lsoda
+
+    _, rhs_c, z0, S, data, _, _, _, gains, _ = loop
+    x1d = np.array([peer.reference(t, gains["reference"])[0] for t in ts_m])
+
+    def solve(r):
+        d = data.copy()
+        usol, ok = lsoda(rhs_c.address, z0, ts_m, data=d, rtol=r, atol=r, mxstep=10 ** 7)
+        return usol, ok, d
+
+    solve(1e-6)  # compile
+
+    def err(r):
+        usol, ok, _ = solve(r)
+        return float(np.max(np.abs(usol[:, 0] * S[0] - x1d - e_ref))) if ok else None
+
+    r_c, tried = _loosest(MATCHED_RTOLS, err)
+    if r_c is None:
+        return {"matched accuracy: compiled peer": {"status": f"no rtol in {list(MATCHED_RTOLS)} within {WITHIN:g} m",
+                                                    "errors_by_rtol_m": tried}}
+    (usol, ok, d), w, c, _ = _timed(lambda: solve(r_c), repeat)
+    return {f"matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within {WITHIN:g} m "
+            "(one configuration)": {"wall_s": w, "cpu_s": c, "rtol": r_c, "errors_by_rtol_m": tried,
+                                    "nfev": int(d[-1]), "success": bool(ok)}}
+
+
+def _compiled_rows(t1, ts_m, e_ref, ts_fd, names, repeat):
+    loop = _compiled_loop()
+    if isinstance(loop, str):
+        return {"compiled peer (numba + numbalsoda LSODA)": {"status": loop}}
+    from numbalsoda import lsoda
+
+    _, rhs_c, z0, S, data, _, _, _, gains, _ = loop
     lsoda(rhs_c.address, z0, ts_m[:3], data=data.copy(), rtol=1e-6, atol=1e-6, mxstep=10 ** 7)  # compile
     x1d_m = np.array([peer.reference(t, gains["reference"])[0] for t in ts_m])
     x1d_f = np.array([peer.reference(t, gains["reference"])[0] for t in ts_fd])
@@ -672,6 +739,10 @@ def summary_ratios(tab):
         out["forward_mode_gradient_over_forward_cpu"] = fwm["cpu_s"] / fwd["cpu_s"]
     if rev and cfd:
         out["compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu"] = cfd["cpu_s"] / rev["cpu_s"]
+    mb, mc = get("matched accuracy: ehsjax sweep"), get("matched accuracy: compiled peer, ")
+    if mb and mc:
+        out["matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core"] = (
+            mc["cpu_s"] / mb["cpu_s"])
     return out
 
 
