@@ -78,16 +78,8 @@ def sample_rate_search(plant, controller, reference=None, t1: float = 1.0, *, gr
     """
     reference = plant_reference(plant, reference)
     t1 = check_horizon(t1)
-    grid = _check_grid(grid, t1)
-    methods = [_parse_method(m, controller, plant, reference) for m in methods]
-    delays = [check_delay(d) for d in delays]
-    qs = []
-    for b in quantisations:
-        qs.append(check_sensor(plant, reference, t1, "uniform", b, y_range if b is not None else None))
-    if not (isinstance(factor, int | float) and factor >= 1):
-        raise ValueError(f"spec factor must be a number >= 1; got factor={factor!r}")
-    if isinstance(bisect, bool) or not isinstance(bisect, int) or bisect < 0:
-        raise ValueError(f"bisect must be an integer >= 0; got bisect={bisect!r}")
+    grid, methods, delays, qs = _check_search(plant, controller, reference, t1, grid, methods, delays, quantisations,
+                                              y_range, factor, bisect)
     options.check(t1)
     start = time.perf_counter()
     if continuous_error is None:  # (the sampled loop's per-interval step budget does not apply here)
@@ -95,42 +87,97 @@ def sample_rate_search(plant, controller, reference=None, t1: float = 1.0, *, gr
         cont = simulate(plant, controller, reference, t1, options=copt)
         continuous_error = float(cont.metrics["max_abs_error_steady"]) if cont.result == 0 else math.inf
     limit = factor * continuous_error
-    methods_exact = dict(methods)
-    variants = [(m, d, q) for d in delays for m, _ in methods for q in qs]
-    rows = []
+    search = _Search(plant, controller, reference, t1, options, dict(methods), delays,
+                     [(m, d, q) for d in delays for m, _ in methods for q in qs], limit, [])
+    res = search.evaluate([(i, Ts) for i in range(len(search.variants)) for Ts in grid])
+    brackets = _grid_brackets(res, grid, len(search.variants))
+    for _ in range(bisect):
+        pts = [(i, math.sqrt(lo * hi)) for i, (lo, hi) in brackets.items() if lo is not None and hi is not None]
+        if not pts:
+            break
+        for (i, Ts), ok in search.evaluate(pts).items():
+            lo, hi = brackets[i]
+            brackets[i] = (Ts, hi) if ok else (lo, Ts)
+    return {
+        "controller": controller.display_name(), "t1": t1, "steady_window": list(options.windows(t1)[0]),
+        "spec": f"result 0 and steady max |e| <= {factor:g} x continuous ({limit:.4g} m)",
+        "continuous": {"max_abs_error_steady": continuous_error,
+                       "how": f"ehsjax.simulate, same plant, reference, t1 = {t1:g} s and options"},
+        "grid": grid, "bisection_rounds": bisect, "rows": search.rows, "limits": _limits(search.variants, brackets),
+        "options": options.describe(t1), "wall_s": time.perf_counter() - start,
+    }
 
-    def evaluate(points):
-        """points: list of (variant index, Ts); one vmapped call per delay value."""
+
+def _check_search(plant, controller, reference, t1, grid, methods, delays, quantisations, y_range, factor, bisect):
+    """Every input of `sample_rate_search`, checked before anything is computed."""
+    grid = _check_grid(grid, t1)
+    methods = [_parse_method(m, controller, plant, reference) for m in methods]
+    delays = [check_delay(d) for d in delays]
+    qs = [check_sensor(plant, reference, t1, "uniform", b, y_range if b is not None else None) for b in quantisations]
+    if not (isinstance(factor, int | float) and factor >= 1):
+        raise ValueError(f"spec factor must be a number >= 1; got factor={factor!r}")
+    if isinstance(bisect, bool) or not isinstance(bisect, int) or bisect < 0:
+        raise ValueError(f"bisect must be an integer >= 0; got bisect={bisect!r}")
+    return grid, methods, delays, qs
+
+
+@dataclasses.dataclass
+class _Search:
+    """The lanes of one search: variants (method, delay, (bits, range)), the spec's limit,
+    and every evaluated row."""
+
+    plant: object
+    controller: object
+    reference: object
+    t1: float
+    options: Options
+    methods_exact: dict
+    delays: list
+    variants: list
+    limit: float
+    rows: list
+
+    def evaluate(self, points) -> dict:
+        """points: list of (variant index, Ts); one vmapped call per delay value.
+        Returns `(i, Ts) -> meets the spec`, and appends a row per point."""
         out = {}
-        for d in delays:
-            sel = [(i, Ts) for i, Ts in points if variants[i][1] == d]
-            if not sel:
-                continue
-            digs, sens = [], []
-            for i, Ts in sel:
-                m, _, (bits, rng) = variants[i]
-                base, exact = methods_exact[m]
-                digs.append(discretize(controller, plant, reference, Ts, method=base, delay=d, exact=exact))
-                sens.append(make_sensor(0.0, "uniform", bits, rng))
-            # euler and zoh share one structure (only Gamma differs): run them as "zoh" lanes
-            digs = [_as_zoh_layout(dd, controller, plant, reference) for dd in digs]
-            tss = [Ts for _, Ts in sel]
-            m_, code, _ = _lanes(plant, controller, reference, t1, _stack(digs), _stack(sens), options,
-                                 (min(tss), max(tss)), "zoh")
-            err = np.asarray(m_["max_abs_error_steady"])
-            code = np.asarray(code)
-            for j, (i, Ts) in enumerate(sel):
-                ok = bool(code[j] == 0 and err[j] <= limit)
-                m, dl, (bits, _) = variants[i]
-                row = {"method": m, "delay": dl, "bits": bits, "Ts": Ts, "rate_hz": 1.0 / Ts, "result": int(code[j]),
-                       "max_abs_error_steady": float(err[j]) if code[j] == 0 else None, "meets_spec": ok}
-                rows.append(row)
-                out[(i, Ts)] = ok
+        for d in self.delays:
+            sel = [(i, Ts) for i, Ts in points if self.variants[i][1] == d]
+            if sel:
+                out.update(self._evaluate_delay(d, sel))
         return out
 
-    res = evaluate([(i, Ts) for i in range(len(variants)) for Ts in grid])
+    def _evaluate_delay(self, d, sel) -> dict:
+        plant, controller, reference = self.plant, self.controller, self.reference
+        digs, sens = [], []
+        for i, Ts in sel:
+            m, _, (bits, rng) = self.variants[i]
+            base, exact = self.methods_exact[m]
+            digs.append(discretize(controller, plant, reference, Ts, method=base, delay=d, exact=exact))
+            sens.append(make_sensor(0.0, "uniform", bits, rng))
+        # euler and zoh share one structure (only Gamma differs): run them as "zoh" lanes
+        digs = [_as_zoh_layout(dd, controller, plant, reference) for dd in digs]
+        tss = [Ts for _, Ts in sel]
+        m_, code, _ = _lanes(plant, controller, reference, self.t1, _stack(digs), _stack(sens), self.options,
+                             (min(tss), max(tss)), "zoh")
+        err = np.asarray(m_["max_abs_error_steady"])
+        code = np.asarray(code)
+        out = {}
+        for j, (i, Ts) in enumerate(sel):
+            ok = bool(code[j] == 0 and err[j] <= self.limit)
+            m, dl, (bits, _) = self.variants[i]
+            self.rows.append({"method": m, "delay": dl, "bits": bits, "Ts": Ts, "rate_hz": 1.0 / Ts,
+                              "result": int(code[j]), "max_abs_error_steady": float(err[j]) if code[j] == 0 else None,
+                              "meets_spec": ok})
+            out[(i, Ts)] = ok
+        return out
+
+
+def _grid_brackets(res, grid, n_variants) -> dict:
+    """Per variant `(longest passing Ts, the next longer grid Ts)`; `(None, grid[0])` when
+    none passes, `(best, None)` when every longer one passes."""
     brackets = {}
-    for i in range(len(variants)):
+    for i in range(n_variants):
         passing = [Ts for Ts in grid if res[(i, Ts)]]
         if not passing:
             brackets[i] = (None, grid[0])
@@ -138,14 +185,10 @@ def sample_rate_search(plant, controller, reference=None, t1: float = 1.0, *, gr
         best = max(passing)
         longer = [Ts for Ts in grid if Ts > best]
         brackets[i] = (best, longer[0] if longer else None)
-    for _ in range(bisect):
-        pts = [(i, math.sqrt(lo * hi)) for i, (lo, hi) in brackets.items() if lo is not None and hi is not None]
-        if not pts:
-            break
-        r = evaluate(pts)
-        for (i, Ts), ok in r.items():
-            lo, hi = brackets[i]
-            brackets[i] = (Ts, hi) if ok else (lo, Ts)
+    return brackets
+
+
+def _limits(variants, brackets) -> list:
     limits = []
     for i, (m, d, (bits, rng)) in enumerate(variants):
         lo, hi = brackets[i]
@@ -155,14 +198,7 @@ def sample_rate_search(plant, controller, reference=None, t1: float = 1.0, *, gr
                        "note": ("no grid point meets the spec" if lo is None else
                                 "passes at every grid point (limit beyond the grid)" if hi is None else
                                 f"limit in [{lo:.4g}, {hi:.4g}] s")})
-    return {
-        "controller": controller.display_name(), "t1": t1, "steady_window": list(options.windows(t1)[0]),
-        "spec": f"result 0 and steady max |e| <= {factor:g} x continuous ({limit:.4g} m)",
-        "continuous": {"max_abs_error_steady": continuous_error,
-                       "how": f"ehsjax.simulate, same plant, reference, t1 = {t1:g} s and options"},
-        "grid": grid, "bisection_rounds": bisect, "rows": rows, "limits": limits,
-        "options": options.describe(t1), "wall_s": time.perf_counter() - start,
-    }
+    return limits
 
 
 def digital_batch(plant, digitals, reference=None, t1: float = 1.0, *, bits=None, y_range=None,

@@ -532,7 +532,6 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
     options.check(t1)
     controller.init(plant, reference)
     check_loop(plant, controller, reference)
-    solver, metric_dt = options.solver, options.metric_dt
     digital = None
     if controller_update != "continuous":
         from ._discrete import discretize
@@ -548,8 +547,17 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
     wall = time.perf_counter() - start
     ts, em, code, steps, samples, m = jax.tree_util.tree_map(np.asarray, out)
     metrics = {k: (bool(v) if k == "success" else float(v)) for k, v in m.items()}
-    M = max(1, int(math.ceil(Ts / metric_dt - 1e-9)))
-    meta = {
+    meta = _simulate_meta(plant, controller, t1, Ts, noise, seed, noise_model, bits, y_range, delay, u_limit,
+                          controller_update, digital, options, wall)
+    return SampledSimulation(ts, em[:, 0], em[:, 1], samples if samples is not None else {}, metrics, int(code),
+                             {"num_steps": int(steps)}, meta)
+
+
+def _simulate_meta(plant, controller, t1, Ts, noise, seed, noise_model, bits, y_range, delay, u_limit,
+                   controller_update, digital, options, wall) -> dict:
+    """How a `simulate_sampled` run was obtained (JSON-ready)."""
+    M = max(1, int(math.ceil(Ts / options.metric_dt - 1e-9)))
+    return {
         "Ts": Ts, "n_samples": n_samples(t1, Ts), "noise_bound": noise, "seed": seed,
         "noise_model": ("y_meas = y + w, w ~ U[-noise, noise]" if noise_model == "uniform" else
                         "y_meas = y + w, w ~ N(0, noise^2)") + " i.i.d. per sample (jax.random, PRNGKey(seed))",
@@ -564,13 +572,11 @@ def simulate_sampled(plant, controller, reference=None, t1: float = 3.0, Ts: flo
             "zoh": ": digital controller, exact zero-order hold of the parts linear in their own state, the rest "
                    "held over the sample (ehsjax.discretize)"}[controller_update],
         "digital_controller": None if digital is None else digital.describe(),
-        "interval_max_steps": interval_budget(solver, Ts)[0],
+        "interval_max_steps": interval_budget(options.solver, Ts)[0],
         **options.describe(t1), "metric_grid": f"t=0 plus {M} point(s) per sampling interval",
         "wall_time_s_including_any_compile": wall, "controller": controller.display_name(), "gains": controller.gains(),
         "plant": type(plant).__name__, "plant_parameters": plant.parameters(), "units": plant_units(plant),
     }
-    return SampledSimulation(ts, em[:, 0], em[:, 1], samples if samples is not None else {}, metrics, int(code),
-                             {"num_steps": int(steps)}, meta)
 
 
 def sampled_batch(plant, controller, reference=None, t1: float = 3.0, Ts: float = 1e-4, *, noises=(0.0,),
