@@ -48,8 +48,6 @@ from _common import (
 
 import ehsjax as ej
 
-PILOT_T1 = 0.1  # s, the pilot horizon of `ehsjax.sweep(order="pilot")`
-
 
 def spearman(a, b) -> float:
     ra = np.argsort(np.argsort(a)).astype(float)
@@ -105,6 +103,8 @@ def main(argv=None):
     n = a.n or (32 if q else 256)
     t1 = a.t1 or (0.5 if q else 2.0)
     chunks = [int(x) for x in (a.chunk_sizes or ("8,32" if q else "64,256")).split(",")]
+    if min(chunks) >= n:  # the pilot's ranking reads its horizon from a pilot-ordered row
+        ap.error(f"--chunk-sizes needs a value below --n ({n}) for the pilot-ordered rows")
     device_sets = a.devices.split(",")
     repeat = a.repeat or (1 if q else 2)
     n_check = a.check if a.check is not None else (2 if q else 4)
@@ -124,13 +124,15 @@ def main(argv=None):
     out["rows"] = rows
     res = next(iter(meas.values()))["out"]
 
-    # the pilot's ranking: steps over the pilot horizon against the full horizon's
-    log(f"[pilot] steps over {PILOT_T1} s")
+    # the pilot's ranking: steps over the pilot horizon (as recorded by the pilot-ordered
+    # sweeps above, in their meta) against the full horizon's
+    pilot_t1 = next(r["pilot"]["t1"] for r in rows if r["pilot"])
+    log(f"[pilot] steps over {pilot_t1} s")
     kw = dict(chunk_size=max(chunks), progress=None, with_margins=False)
     t0 = time.perf_counter()
-    short = ej.sweep(plant, controller, params, reference, t1=min(PILOT_T1, t1), **kw)
+    short = ej.sweep(plant, controller, params, reference, t1=pilot_t1, **kw)
     out["pilot_ranking"] = {
-        "pilot_t1": min(PILOT_T1, t1), "spearman_rho_pilot_vs_full_steps": spearman(short.num_steps, res.num_steps),
+        "pilot_t1": pilot_t1, "spearman_rho_pilot_vs_full_steps": spearman(short.num_steps, res.num_steps),
         "full_steps": {"min": int(res.num_steps.min()), "median": float(np.median(res.num_steps)),
                        "max": int(res.num_steps.max())},
         "pilot_steps": {"min": int(short.num_steps.min()), "median": float(np.median(short.num_steps)),

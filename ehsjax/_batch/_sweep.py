@@ -188,10 +188,11 @@ def _pilot_order(plant, controller, reference, spec, values, t1, ts_metric, opti
     return np.argsort(-key, kind="stable"), steps
 
 
-# Pilot horizon [s]: measured on 256-member sweeps of the PID and proposed-revised
-# (benchmarks/step_cost.py): the steps of the first 0.1 s rank the members' full
-# 2 s costs with Spearman rho 0.99 for the PID (whose steps vary 4x across its gains)
-# at about 5% of the sweep's time.
+# Pilot horizon [s]. How well the steps of the first 0.1 s rank the members' full costs
+# is what benchmarks/sweep.py reports (Spearman's rho, `pilot_ranking`); the same two
+# sweeps (0.1 s and 2 s, chunks of 64) on the PID with 64 members at +-50 % gains (steps
+# 1499 to 35928 over 2 s) gave rho 0.98 on a shared 2-core CPU. What the pilot costs is
+# measured on docs/benchmarks.md ("A 256-configuration sweep").
 PILOT_T1 = 0.1
 
 
@@ -236,7 +237,7 @@ def sweep(plant, controller, params: dict[str, np.ndarray], reference=None, t1: 
     not offered with it.
 
     `progress`, if given, is called as `progress(done, total)` after every chunk
-    (configurations finished so far, all of them), e.g. `ehsjax.progress_bar()`.
+    (configurations finished so far, all of them), e.g. `ehsjax.app.progress_bar()`.
 
     Lock-step caveat: with an adaptive solver a vmapped chunk runs until its
     slowest member is done; a fixed-step `Solver` has no such cost.
