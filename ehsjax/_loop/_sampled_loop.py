@@ -6,7 +6,9 @@ sampled loop of [`simulate_sampled`][ehsjax.simulate_sampled] (zero-order hold o
 [`DigitalController`][ehsjax.DigitalController] step of
 [`discretize`][ehsjax.discretize]) instead of the continuous rollout, so that the
 gradients flow through the sample scan: through every interval's diffrax solve and
-every controller step.
+every controller step. `ehsjax.sweep(..., sampled=...)` and
+`ehsjax.montecarlo(..., sampled=...)` run every member through the same loop
+(`SampledLoop.metrics`, vmapped over the members' gains and plant parameters).
 """
 
 from __future__ import annotations
