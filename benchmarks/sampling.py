@@ -266,6 +266,9 @@ def euler_margin(argv):
         c = base.with_gains({"delta": dl})
         lam = {k: np.linalg.eigvals(np.asarray(A)) for k, A in c.linear_parts(plant, None).items()}
         row = {"delta": dl, "eigenvalue_magnitudes": {k: sorted(float(x) for x in np.abs(v)) for k, v in lam.items()},
+               # the continuous block's stability: the largest real part among its nonzero eigenvalues
+               "max_real_part_nonzero": {k: max((float(x.real) for x in v if abs(x) > 1e-9), default=None)
+                                         for k, v in lam.items()},
                "euler_amplification": {}}
         for rate in [float(v) for v in a.rates.split(",")]:
             row["euler_amplification"][f"{rate:g}"] = {k: float(np.max(np.abs(1 + v / rate))) for k, v in lam.items()}
