@@ -165,12 +165,12 @@ def stop_reason(w, lows, names, it: int, steps: int, learning_rate: float) -> st
 
 
 def iterate(step, w0, opt, *, lows, names, steps: int, learning_rate: float, record, log=None):
-    """Run `step` (a [`guarded_step`][]) from `w0` for `steps + 1` evaluations.
+    """Run `step` (a `guarded_step`) from `w0` for `steps + 1` evaluations.
 
     After each step `record(it, w_prev, cost, aux, good, gradient_finite)` is called
     (numpy values, at the point `w_prev` just evaluated). A start whose step was rejected
     backs off halfway towards its best point so far, instead of retrying the same failing
-    point; a [`stop_reason`][] ends the run. **Returns** `(best_w, best_cost, stopped)`,
+    point; a `stop_reason` ends the run. **Returns** `(best_w, best_cost, stopped)`,
     the best iterate (lowest finite cost) per start, shaped as `w0`.
     """
     shape = np.shape(w0)
