@@ -14,13 +14,13 @@ from ehsjax import ChainPlant, Proposed, ehs_preset, paper_proposed
 from ehsjax._app._certificate_table import format_certificate as format_table
 from ehsjax._certificate import (
     Certificate,
-    _search,
     certify,
     lyapunov_solve,
     margins,
     settling_time_bound,
     ultimate_bound,
 )
+from ehsjax._certificate._best_q import search_observer_q
 from ehsjax._core._observer import observer_matrix
 
 IOTA = 0.6
@@ -393,8 +393,8 @@ def test_sigma_enters_only_through_l_over_sigma():
         jnp.asarray(3.0),
         jnp.asarray([1.0, 0.4]),
     )
-    b1 = _search(A1, sigma, IOTA, 1.0, 300)["unscaled"]["margin"]
-    b2 = _search(A2, 3.0, IOTA, 1.0, 300)["unscaled"]["margin"]
+    b1 = search_observer_q(A1, sigma, IOTA, 1.0, 300)["unscaled"]["margin"]
+    b2 = search_observer_q(A2, 3.0, IOTA, 1.0, 300)["unscaled"]["margin"]
     np.testing.assert_allclose(b1, b2, rtol=1e-8)
 
 
@@ -404,7 +404,7 @@ def test_sigma_enters_only_through_l_over_sigma():
 def test_best_q_matches_grid_order2():
     A = np.array([[-3.0, 1.0], [-5.0, 0.0]])
     wbar = 0.2
-    res = _search(jnp.asarray(A), 1.0, IOTA, wbar, 500)["unscaled"]
+    res = search_observer_q(jnp.asarray(A), 1.0, IOTA, wbar, 500)["unscaled"]
     best_grid = -np.inf
     for c in np.logspace(-3, 3, 121):
         for b in np.linspace(-0.995, 0.995, 81) * math.sqrt(c):

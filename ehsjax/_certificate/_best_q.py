@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from ._conditions import _observer_margin, _omega_term, _spectral_norm_sym, lyapunov_solve
+from ._conditions import lyapunov_solve, observer_margin, omega_term, spectral_norm_sym
 
 # Bound on |log(s_k/s_1)| in the rescaling search (e^50 ~ 5e21).
 _LOG_SCALE_MAX = 50.0
@@ -51,10 +51,10 @@ def _pieces(theta, A, sigma, iota, omega_bar):
     Q0 = _cholesky_q(d, B)
     P0 = lyapunov_solve(At, Q0)
     lq = jnp.linalg.eigvalsh(Q0)[0]
-    pn = _spectral_norm_sym(P0)
+    pn = spectral_norm_sym(P0)
     logr = 2.0 * jnp.log(lq) - 2.0 * jnp.log(pn)
     g_scaled = jnp.diagonal(At, 1) / sigma
-    margin = jnp.exp(logr) / (4.0 * sigma**2 * (2.0 + iota)) - _omega_term(
+    margin = jnp.exp(logr) / (4.0 * sigma**2 * (2.0 + iota)) - omega_term(
         omega_bar, jnp.max(g_scaled)
     )
     return logr, margin
@@ -124,11 +124,11 @@ def _finalise(theta, A, sigma, iota, omega_bar):
     Q0 = _cholesky_q(d, B)
     P0 = lyapunov_solve(At, Q0)
     lq = jnp.linalg.eigvalsh(Q0)[0]
-    pn = _spectral_norm_sym(P0)
+    pn = spectral_norm_sym(P0)
     c = lq / (2.0 * sigma * (2.0 + iota) * pn**2)
     Q = c * Q0
     g_scaled = jnp.diagonal(At, 1) / sigma
-    margin, P, _, _ = _observer_margin(At, Q, sigma, iota, omega_bar, jnp.max(g_scaled))
+    margin, P, _, _ = observer_margin(At, Q, sigma, iota, omega_bar, jnp.max(g_scaled))
     logr = 2.0 * jnp.log(lq) - 2.0 * jnp.log(pn)
     return {
         "margin": margin,

@@ -96,7 +96,7 @@ class Margins(NamedTuple):
 # --------------------------------------------------------------------------------------
 
 
-def _iota_value(iota) -> float:
+def iota_value(iota) -> float:
     """`iota` as a float after `parse_iota`/`check_iota` (`p/q`, p, q odd, in (1/2, 1))."""
     if isinstance(iota, jax.core.Tracer):
         raise ValueError(
@@ -166,7 +166,7 @@ def _validate(
         raise ValueError(
             f"kappa must have one entry per step, n >= 2; got shape {kappa.shape}"
         )
-    iota_f = _iota_value(iota)
+    iota_f = iota_value(iota)
     out = dict(
         kappa=kappa,
         eta=_vector("eta", eta, n, lower=0.0),
@@ -221,22 +221,22 @@ def lyapunov_solve(A, Q):
     return 0.5 * (P + P.T)
 
 
-def _spectral_norm_sym(P):
+def spectral_norm_sym(P):
     return jnp.max(jnp.abs(jnp.linalg.eigvalsh(P)))
 
 
-def _omega_term(omega_bar, g_max):
+def omega_term(omega_bar, g_max):
     """`omega_bar^2 (2 + g_bar^2) + omega_bar^4` of (72)."""
     return omega_bar**2 * (2.0 + g_max**2) + omega_bar**4
 
 
-def _observer_margin(A, Q, sigma, iota, omega_bar, g_max):
+def observer_margin(A, Q, sigma, iota, omega_bar, g_max):
     Q = 0.5 * (Q + Q.T)
     P = lyapunov_solve(A, Q)
-    pn = _spectral_norm_sym(P)
+    pn = spectral_norm_sym(P)
     lq = jnp.linalg.eigvalsh(Q)[0]
     return (
-        lq / sigma - pn**2 - (iota + 1.0) * pn**2 - _omega_term(omega_bar, g_max),
+        lq / sigma - pn**2 - (iota + 1.0) * pn**2 - omega_term(omega_bar, g_max),
         P,
         pn,
         lq,
@@ -349,8 +349,8 @@ def _observer_part(l_coeff, delta, sigma, g_bar, L, omega, iota):
     Q = Lt @ Lt.T
     omega_bar = jnp.max(omega)
     g_max = jnp.max(g_bar)
-    obs, P, pn, lq = _observer_margin(A_safe, Q, sigma, iota, omega_bar, g_max)
-    K = _omega_term(omega_bar, g_max)
+    obs, P, pn, lq = observer_margin(A_safe, Q, sigma, iota, omega_bar, g_max)
+    K = omega_term(omega_bar, g_max)
     obs = jnp.where(hurwitz, obs, -jnp.inf)
     a = jnp.where(hurwitz, -abscissa, 1.0)
     upper_spectral = jnp.where(hurwitz, a**2 / (sigma**2 * (2.0 + iota)) - K, -jnp.inf)
@@ -412,7 +412,7 @@ def _margins_core(
 # --------------------------------------------------------------------------------------
 
 
-def _design(controller) -> NDSODesign:
+def controller_design(controller) -> NDSODesign:
     """The controller's NDSO design (`controller.observer_design()`), or `ValueError`."""
     d = controller.observer_design()
     if d is None:
@@ -430,7 +430,7 @@ def margins_of(controller, plant) -> dict:
     margin is at `Q = I` (no optimisation inside a trace); `observer_upper_bound`
     bounds it over every `Q`. Steps with no unknown part as in `certify`.
     """
-    d = _design(controller)
+    d = controller_design(controller)
     m = checked_margins(d.kappa, d.eta, d.iota_pq, d.gamma, d.lam, d.omega, d.l_coeff, d.delta, d.sigma,
                         plant.g_bounds(), known=d.known)
     return m.sweep_dict()

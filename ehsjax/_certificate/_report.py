@@ -20,7 +20,7 @@ from .._core._observer import observer_matrix
 from .._core._result import Result
 from .._core._validate import check_real
 from ._best_q import search_observer_q
-from ._conditions import Margins, _design, _iota_value, checked_margins
+from ._conditions import Margins, checked_margins, controller_design, iota_value
 from ._lemma3 import lemma3_report
 
 # --------------------------------------------------------------------------------------
@@ -141,9 +141,9 @@ def _initial_W(W0) -> tuple[float, list[str]]:
 def _read_inputs(controller, plant, lambda0, W0) -> tuple[_Inputs, list[str]]:
     """Validated inputs (order against `plant.order`, `iota`, `lambda0`, `W0`) and the
     assumption made for a missing `W0`."""
-    d = _design(controller)
+    d = controller_design(controller)
     g, iota_pq = {k: getattr(d, k) for k in _DESIGN_ARRAYS}, tuple(d.iota_pq)
-    iota = _iota_value(iota_pq)
+    iota = iota_value(iota_pq)
     n = _order(g["kappa"], plant)
     g_bar = jnp.asarray(plant.g_bounds(), dtype=jnp.float64)
     lambda0 = check_real("lambda0", lambda0, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
