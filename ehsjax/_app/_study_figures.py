@@ -37,16 +37,7 @@ def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "obser
     bad = np.asarray(res.result) != 0
     fig, ax = plt.subplots(figsize=(8, 5.2), layout="constrained")
     if len(names) == 1:
-        x = res.params[names[0]]
-        ax.semilogy(x[~bad], vals[~bad], "o-", color=COLORS.get(ctrl, "tab:purple"))
-        if bad.any():
-            ax.plot(x[bad], np.full(bad.sum(), np.nanmax(vals[~bad]) if (~bad).any() else 1.0), color="r",
-                    label="failed run", **STOP_MARKER)
-            ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
-        ax.set_xlabel(names[0])
-        ax.set_ylabel(f"{metric} [{output_unit(res.meta)}]")
-        ax.set_title(f"{metric}: {what}", fontsize=9)
-        grid(ax)
+        _sweep_line(ax, res, names[0], vals, bad, metric, f"{metric}: {what}", COLORS.get(ctrl, "tab:purple"))
         return fig
     xs, ys = np.unique(res.params[names[0]]), np.unique(res.params[names[1]])
     title = f"log10 {metric} [{output_unit(res.meta)}]: {what}"
@@ -70,18 +61,7 @@ def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "obser
                     ax.annotate(f"{vals[k]:.2g}", (res.params[names[0]][k], res.params[names[1]][k]), ha="center",
                                 va="center", fontsize=7, color="k" if val[k] > mid else "w")
         if margin and margin in res.margins and np.ndim(res.margins[margin]) in (1, 2):
-            mv = _worst_step(res.margins[margin])
-            M = np.full_like(Z, np.nan)
-            M[iy, ix] = mv
-            lo, hi = np.nanmin(M), np.nanmax(M)
-            if np.isclose(lo, hi, rtol=1e-9, atol=0.0):
-                title += f"\n(72) margin {margin} constant = {lo:.4g} over the grid"
-            elif lo < 0 < hi:
-                ax.contour(xs, ys, M, levels=[0.0], colors="tab:red", linewidths=2.0, linestyles="--")
-                ax.plot([], [], color="tab:red", ls="--", lw=2.0, label=f"(72) {margin} margin = 0")
-                title += f"\nred dashed: zero level of the (72) {margin} margin (range {lo:.3g} to {hi:.3g})"
-            else:
-                title += f"\n(72) margin {margin} {'> 0' if lo > 0 else '< 0'} everywhere: {lo:.3g} to {hi:.3g}"
+            title += _margin_zero_level(ax, res.margins[margin], margin, xs, ys, ix, iy, Z.shape)
         cb = fig.colorbar(im, ax=ax)
         cb.set_label(f"log10 {metric} [{output_unit(res.meta)}]")
     else:
@@ -97,6 +77,35 @@ def fig_sweep(res, metric: str = "rms_error_steady", margin: str | None = "obser
     ax.set_xlabel(names[0])
     ax.set_ylabel(names[1])
     return fig
+
+
+def _sweep_line(ax, res, name, vals, bad, metric, title, color):
+    """One swept parameter: the metric against it (log y), failed runs marked."""
+    x = res.params[name]
+    ax.semilogy(x[~bad], vals[~bad], "o-", color=color)
+    if bad.any():
+        ax.plot(x[bad], np.full(bad.sum(), np.nanmax(vals[~bad]) if (~bad).any() else 1.0), color="r",
+                label="failed run", **STOP_MARKER)
+        ax.legend(fontsize=8, loc="upper left", bbox_to_anchor=(1.0, 1.0), frameon=False)
+    ax.set_xlabel(name)
+    ax.set_ylabel(f"{metric} [{output_unit(res.meta)}]")
+    ax.set_title(title, fontsize=9)
+    grid(ax)
+
+
+def _margin_zero_level(ax, margin_values, margin, xs, ys, ix, iy, shape) -> str:
+    """Draw the zero level of a (72) margin over the grid where it changes sign; returns
+    the line the title gets (the margin's range, or its value where it is constant)."""
+    M = np.full(shape, np.nan)
+    M[iy, ix] = _worst_step(margin_values)
+    lo, hi = np.nanmin(M), np.nanmax(M)
+    if np.isclose(lo, hi, rtol=1e-9, atol=0.0):
+        return f"\n(72) margin {margin} constant = {lo:.4g} over the grid"
+    if lo < 0 < hi:
+        ax.contour(xs, ys, M, levels=[0.0], colors="tab:red", linewidths=2.0, linestyles="--")
+        ax.plot([], [], color="tab:red", ls="--", lw=2.0, label=f"(72) {margin} margin = 0")
+        return f"\nred dashed: zero level of the (72) {margin} margin (range {lo:.3g} to {hi:.3g})"
+    return f"\n(72) margin {margin} {'> 0' if lo > 0 else '< 0'} everywhere: {lo:.3g} to {hi:.3g}"
 
 
 def fig_tune_history(res):
