@@ -169,3 +169,42 @@ def test_readme_quickstart_runs(tmp_path):
                           capture_output=True, text=True, timeout=600)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     assert "'success': True" in proc.stdout, proc.stdout
+
+
+def _api_sections() -> dict[str, str]:
+    """`## ` section title -> its text, of the API page."""
+    parts = re.split(r"^## (.+)$", API_PAGE.read_text(encoding="utf-8"), flags=re.M)
+    return dict(zip(parts[1::2], parts[2::2], strict=True))
+
+
+def test_api_page_groups_have_a_purpose_and_an_example():
+    """Every group of top-level names on the API page starts with a line saying what it
+    is for and shows a short example; the public modules carry theirs in the module
+    docstring (`ehsjax.app`, `ehsjax.lowlevel`) or in the section."""
+    missing = []
+    for title, text in _api_sections().items():
+        names = re.findall(r"^:::\s+ehsjax\.([A-Za-z_]\w*)\s*$", text, re.M)
+        if not names or names[0] in public_submodules():
+            continue
+        before = text.split(":::", 1)[0]
+        if not re.search(r"^[A-Z`].*\S", before, re.M):
+            missing.append(f"{title}: no line saying what the group is for")
+        if "```python" not in before:
+            missing.append(f"{title}: no example")
+    assert not missing, "\n".join(missing)
+
+
+def _api_examples() -> str:
+    blocks = re.findall(r"```python\n(.*?)```", API_PAGE.read_text(encoding="utf-8"), re.S)
+    for mod in ("app", "lowlevel"):
+        blocks += re.findall(r"```python\n(.*?)```", inspect.getdoc(importlib.import_module(f"ehsjax.{mod}")), re.S)
+    return "import ehsjax as ej\n" + "\n".join(blocks)
+
+
+@pytest.mark.slow
+def test_api_page_examples_run(tmp_path):
+    """The API page's examples, in order, as one script (2 to 7 min on a shared 2-core CPU)."""
+    env = {**os.environ, "MPLBACKEND": "Agg"}
+    proc = subprocess.run([sys.executable, "-c", _api_examples()], cwd=tmp_path, env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
