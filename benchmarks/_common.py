@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import platform
+import subprocess
 import sys
 import time
 from pathlib import Path
@@ -52,11 +53,20 @@ def make_loop(name: str):
     return plant, ej.make_controller(controller, plant), ej.paper_reference()
 
 
+def _git_head() -> str | None:
+    try:
+        return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
+                              cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip() or None
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
 def machine_record() -> dict:
-    """Where and with what a benchmark ran."""
+    """Where and with what a benchmark ran (with the commit the working tree started from)."""
     import diffrax
     import equinox
     import jaxlib
+    import optax
     import scipy
 
     try:
@@ -74,7 +84,10 @@ def machine_record() -> dict:
         "load_average_1_5_15_min_at_start": load,
         "versions": {"ehsjax": ej.__version__, "jax": jax.__version__, "jaxlib": jaxlib.__version__,
                      "diffrax": diffrax.__version__,
-                     "equinox": equinox.__version__, "numpy": np.__version__, "scipy": scipy.__version__},
+                     "equinox": equinox.__version__, "optax": optax.__version__, "numpy": np.__version__,
+                     "scipy": scipy.__version__},
+        "git_head": _git_head(),
+        "note": "the working tree may hold uncommitted changes",
     }
 
 

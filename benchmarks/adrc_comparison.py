@@ -44,8 +44,6 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import platform
-import subprocess
 import sys
 import time
 
@@ -53,7 +51,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import scipy.signal
-from _common import check_json_path, emit
+from _common import check_json_path, emit, machine_record
 
 import ehsjax as ej
 
@@ -67,27 +65,6 @@ SETTLE_TOLERANCES = (1e-3, 1e-4, 1e-5)  # m
 def _f(v):
     """A float for the record (inf stays a float; the JSON writer writes it as null, with a note)."""
     return None if v is None else float(v)
-
-
-def machine_record() -> dict:
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                              cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip() or None
-    except (OSError, subprocess.SubprocessError):
-        head = None
-    import diffrax
-    import equinox
-    import optax
-    import scipy
-    return {
-        "python": sys.version.split()[0], "platform": platform.platform(), "processor": platform.processor(),
-        "cpu_count": os.cpu_count(), "jax_devices": [str(d) for d in jax.devices()],
-        "versions": {"ehsjax": ej.__version__, "jax": jax.__version__, "diffrax": diffrax.__version__,
-                     "equinox": equinox.__version__, "optax": optax.__version__, "numpy": np.__version__,
-                     "scipy": scipy.__version__},
-        "git_head": head,
-        "note": "the working tree may hold uncommitted changes (several engineers share it)",
-    }
 
 
 # ---- per-run measures ------------------------------------------------------------------------
