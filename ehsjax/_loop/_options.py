@@ -10,9 +10,11 @@ import math
 
 import diffrax
 import equinox as eqx
+import jax
 import numpy as np
 
 from .._core._metrics import steady_window
+from .._core._validate import check_integer, check_real
 
 _SOLVERS = {
     "tsit5": diffrax.Tsit5,
@@ -73,26 +75,22 @@ class Solver(eqx.Module):
     def __check_init__(self):
         if self.method not in _SOLVERS:
             raise ValueError(f"unknown solver method {self.method!r}; known: {sorted(_SOLVERS)}")
-        if not (isinstance(self.dt, int | float) and math.isfinite(self.dt) and self.dt > 0):
-            raise ValueError(f"solver dt must be a finite number > 0; got {self.dt!r}")
+        check_real("solver dt [s]", self.dt, lo=0.0, lo_open=True)
         if (self.rtol is None) != (self.atol is None):
             raise ValueError(f"give both rtol and atol (adaptive) or neither (fixed step); got rtol={self.rtol}, atol={self.atol}")
         for name in ("rtol", "atol", "dtmax"):
-            v = getattr(self, name)
-            if v is not None and not (math.isfinite(v) and v > 0):
-                raise ValueError(f"solver {name} must be > 0; got {v!r}")
-        if self.max_steps is not None and (not isinstance(self.max_steps, int) or self.max_steps <= 0):
-            raise ValueError(f"solver max_steps must be a positive integer; got {self.max_steps!r}")
+            if getattr(self, name) is not None:
+                check_real(f"solver {name}", getattr(self, name), lo=0.0, lo_open=True)
+        if self.max_steps is not None:
+            check_integer("solver max_steps", self.max_steps, minimum=1)
         f = self.stability_fraction
-        if f is not None and (isinstance(f, bool) or not isinstance(f, int | float) or not (0 < f <= 1)):
-            raise ValueError(f"solver stability_fraction must be in (0, 1] or None; got {f!r}")
+        if f is not None:
+            check_real("solver stability_fraction (or None)", f, lo=0.0, lo_open=True, hi=1.0)
         r = self.stall_rate
-        if r is not None and (isinstance(r, bool) or not isinstance(r, int | float) or not (0 < r < math.inf)):
-            raise ValueError(f"solver stall_rate must be a finite number of steps per second > 0 or None; got {r!r}")
+        if r is not None:
+            check_real("solver stall_rate [steps per second] (or None)", r, lo=0.0, lo_open=True)
         for name in ("stall_window", "stall_after"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (0 <= v < math.inf):
-                raise ValueError(f"solver {name} must be a finite number of seconds >= 0; got {v!r}")
+            check_real(f"solver {name} [s]", getattr(self, name), lo=0.0)
         if r is not None and not r * self.stall_window >= 1:
             raise ValueError(f"solver stall_rate * stall_window must allow at least one step; got {r} * {self.stall_window}")
 
@@ -218,9 +216,7 @@ class Options(eqx.Module):
         if not isinstance(self.bounds, Bounds):
             raise ValueError(f"options.bounds must be an ehsjax.Bounds; got {self.bounds!r}")
         for name in ("metric_dt", "steady_start", "transient_end"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v) or v <= 0:
-                raise ValueError(f"options.{name} must be a finite number > 0 s; got {v!r}")
+            check_real(f"options.{name} [s]", getattr(self, name), lo=0.0, lo_open=True)
 
     def check(self, t1: float) -> None:
         """Checks that depend on the horizon, before anything is compiled."""
@@ -249,12 +245,10 @@ DEFAULT_OPTIONS = Options()
 
 
 def check_horizon(t1) -> float:
-    if isinstance(t1, bool) or not isinstance(t1, int | float | np.floating | np.integer):
+    """The horizon `t1` [s] as a float: a finite number > 0 (not an array)."""
+    if isinstance(t1, jax.Array | np.ndarray):
         raise ValueError(f"t1 must be a number of seconds; got {t1!r}")
-    t1 = float(t1)
-    if not math.isfinite(t1) or t1 <= 0:
-        raise ValueError(f"t1 must be a finite horizon > 0 s; got {t1!r}")
-    return t1
+    return check_real("t1 [s]", t1, lo=0.0, lo_open=True)
 
 
 def metric_grid(t1: float, metric_dt: float) -> np.ndarray:

@@ -8,6 +8,8 @@ import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 
+from .._core._validate import check_real
+
 
 class StallGuard(diffrax.AbstractAdaptiveStepSizeController):
     """Wraps an adaptive step-size controller and stops a solve that stalls.
@@ -49,9 +51,7 @@ class StallGuard(diffrax.AbstractAdaptiveStepSizeController):
 
     def __check_init__(self):
         for name in ("rate", "window", "after"):
-            v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, int | float) or not (v >= 0 and v < float("inf")):
-                raise ValueError(f"StallGuard {name} must be a finite number >= 0; got {v!r}")
+            check_real(f"StallGuard {name}", getattr(self, name), lo=0.0)
         if not self.rate * self.window >= 1:
             raise ValueError(f"StallGuard rate * window must allow at least one step; got {self.rate} * {self.window}")
 
