@@ -53,7 +53,18 @@ import jax
 import jax.monitoring
 import numpy as np
 import numpy_peer as peer
-from _common import LOOPS, SWEPT, emit, interleaved, log, machine_record, make_loop, median, sample_gains
+from _common import (
+    LOOPS,
+    SWEPT,
+    check_json_path,
+    emit,
+    interleaved,
+    log,
+    machine_record,
+    make_loop,
+    median,
+    sample_gains,
+)
 
 import ehsjax as ej
 from ehsjax.lowlevel import resolve, rollout_terms
@@ -852,6 +863,7 @@ def main(argv=None):
     ap.add_argument("--no-table", action="store_true")
     ap.add_argument("--render", default=None, metavar="JSON", help="print the one-run table of a JSON as markdown")
     a = ap.parse_args(argv)
+    check_json_path(a.json)
     if a.render:
         print(table_markdown(json.loads(Path(a.render).read_text())), end="")
         return
