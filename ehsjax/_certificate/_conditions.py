@@ -284,7 +284,7 @@ def margins(
     `Q_chol` an `(n, n)` factor `L` with `Q = tril(L) tril(L)^T` (default `Q = I`),
     `known` an optional boolean `(n,)` mask of steps with no unknown part (default
     `omega_k = gamma_k = lambda_k = 0`). Observer gains `l_k = l_coeff_k delta^k`;
-    `A` is (25), built by `ehsjax._observer.observer_matrix`.
+    `A` is (25), built by `ehsjax._core._observer.observer_matrix`.
 
     Returns a dict of JAX arrays (`Margins.as_dict()`):
 

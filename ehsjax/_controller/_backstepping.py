@@ -29,7 +29,7 @@ class Backstepping(AbstractController):
     """The "ideal model-based BSC" benchmark of Section 5.
 
     Information: the full physical state and the exact model (`f_k`, `g_k`, `d_k`
-    of (1) from `plant.true_terms`). The law is the recursion of `ehsjax._filter`
+    of (1) from `plant.true_terms`). The law is the recursion of `ehsjax._core._filter`
     with drift `f_k + d_k`, finite-time terms `eta_k z_k^iota`, command filters (8)
     and compensation (38) - the same structure as the proposed controller, so the
     two differ only in what they know.

@@ -45,7 +45,7 @@ class Proposed(AbstractController):
       `theta_hat' = 0.5 gamma z phi^T phi - lambda theta_hat`;
     - command filters (8): `chi` (n-1); compensation (38): `zeta` (n).
 
-    The law at each step is the recursion in `ehsjax._filter` with drift
+    The law at each step is the recursion in `ehsjax._core._filter` with drift
     `0.5 theta_hat_k phi_k^T phi_k + (l_k/sigma)(y - xhat_1) + phi_hat_k`.
 
     Choices the paper leaves open, stated:

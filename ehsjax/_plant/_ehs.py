@@ -62,7 +62,7 @@ class EHS(AbstractPlant):
     `ssqrt` is the signed square root: the paper starts at `P1 = P2 = 0`, below tank
     pressure, where `sqrt(P1 - Pt)` is undefined, but flow from the tank into the
     chamber is what physically happens there. It is regularised in a laminar region
-    of width `dp_lam` (default 1e3 Pa = 0.01 bar, see `ehsjax._math.signed_sqrt`).
+    of width `dp_lam` (default 1e3 Pa = 0.01 bar, see `ehsjax._core._math.signed_sqrt`).
     The paper's `x3 = A1 P1 - A2 P2` is derived; differentiating it gives the paper's
     `f3 + g3 u + d3` exactly (tested).
 
