@@ -147,12 +147,12 @@ def test_no_hasattr_probes_of_models():
     assert not bad, "hasattr probes: " + ", ".join(bad)
 
 
+# Every function of the package is short: about 60 lines, docstring included (a
+# function may run 10 lines over). No allow-list: a longer job is written as named steps.
 @pytest.mark.parametrize("limit", [60])
-def test_certificate_functions_are_short(limit):
+def test_functions_are_short(limit):
     long = []
     for module, path in _modules():
-        if _part(module) != "_certificate":
-            continue
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 n = node.end_lineno - node.lineno + 1
