@@ -33,6 +33,7 @@ import time
 
 import jax
 import numpy as np
+from _common import emit
 
 import ehsjax as ej
 
@@ -159,11 +160,7 @@ def tune_at_ts(argv):
            "interval_step_budget": a.interval_steps, "u_bound": 1e4, "solver": opt.describe(a.t1)["solver"],
            "rows": rows, "best_per_rate": best, "total_wall_s": time.perf_counter() - t_all,
            "machine": {"platform": platform.platform(), "note": "2 CPU cores shared with other work"}}
-    with open(a.json + ".tmp", "w") as f:
-        json.dump(out, f, indent=2)
-    import os
-
-    os.replace(a.json + ".tmp", a.json)
+    emit(out, a.json, show=False)
     print(f"wrote {a.json}")
 
 
@@ -241,10 +238,7 @@ def export_check(argv):
            "compile_command": " ".join(cmd[:1] + ["-std=c99", "-O2", "-Wall", "-Werror", "main.c", "ehsjax_ctrl.c",
                                                    "-lm"]),
            "compiler": cc_version, "manifest_files": sorted(man["sha256"])}
-    with open(a.json + ".tmp", "w") as f:
-        json.dump(out, f, indent=2)
-    os.replace(a.json + ".tmp", a.json)
-    print(json.dumps(out, indent=2))
+    emit(out, a.json)
 
 
 def euler_margin(argv):
@@ -252,7 +246,6 @@ def euler_margin(argv):
     `|1 + Ts lambda|` over the eigenvalues `lambda` of the block's matrix (`linear_parts`),
     per observer bandwidth `delta` and sample period (above 1: the block's Euler update is
     unstable on its own)."""
-    import os
 
     ap = argparse.ArgumentParser(prog="sampling.py euler-margin")
     ap.add_argument("--delta", default="300,500,700,1000,1400,2000")
@@ -279,9 +272,7 @@ def euler_margin(argv):
            "command": "python benchmarks/sampling.py euler-margin " + " ".join(argv),
            "note": "chi uses the designed tau = 1e-4 s (the grids set tau2 = tau3 >= Ts, which keeps chi stable)",
            "rows": rows}
-    with open(a.json + ".tmp", "w") as f:
-        json.dump(out, f, indent=2)
-    os.replace(a.json + ".tmp", a.json)
+    emit(out, a.json, show=False)
     print(f"wrote {a.json}")
 
 
@@ -361,8 +352,7 @@ def main():
                "notes": "ZOH on u; noise uniform on [-noise, noise] m on the sampled y, seed 0; controller states "
                         "'continuous' (integrated on the held sample and held u) or 'euler' (updated once per "
                         "sample); see ehsjax.simulate_sampled (ehsjax/_loop/_sampled.py)"}
-        with open(a.json, "w") as f:
-            json.dump(out, f, indent=2, default=float)
+        emit(out, a.json, show=False)
         print(f"wrote {a.json}")
 
 

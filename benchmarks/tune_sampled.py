@@ -18,6 +18,7 @@ import platform
 import time
 
 import numpy as np
+from _common import emit
 
 import ehsjax as ej
 
@@ -85,10 +86,7 @@ def main(argv=None):
            "checks": "ej.simulate_sampled(..., controller_update='euler') with DEFAULT_OPTIONS (divergence bounds on)",
            "rows": rows, "total_wall_s": time.perf_counter() - t_all,
            "machine": {"platform": platform.platform(), "note": "2 CPU cores shared with other work"}}
-    tmp = a.out + ".tmp"
-    with open(tmp, "w") as f:
-        json.dump(out, f, indent=2)
-    os.replace(tmp, a.out)
+    emit(out, a.out, show=False)
     print(f"wrote {a.out}")
 
 

@@ -53,7 +53,7 @@ driven into a regime (measured, preset `paper`, from its initial state) where
 at Ts = 1e-6 s, 0.38 m/s at 1e-5 s) and it does not track. The `euler` mode keeps
 the law's cancellation exact at every sample.
 
-**Metrics** are those of `ehsjax._metrics.compute_metrics` (steady window `[2, t1]`
+**Metrics** are those of `ehsjax._core._metrics.compute_metrics` (steady window `[2, t1]`
 or `[t1/2, t1]`, transient `[0, 1]`) on the true error `x1 - x1d` and the applied
 (held) `u`, on a fine grid: `t = 0` plus `M = ceil(Ts / metric_dt)` equally spaced
 points in every interval (so the spacing is `Ts` when `Ts <= metric_dt`, else
