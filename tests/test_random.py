@@ -12,7 +12,7 @@ The boxes, documented here and in the strategies below:
 A run either succeeds with finite metrics or is flagged (result code != 0) with inf
 error metrics; never NaN. Horizons are short (t1 <= 0.3 s) and examples few; every
 test compiles once (new values of the same structure do not recompile). The gradient
-checks (30-50 s, mostly compile) are marked slow; tests/test_gradients.py has the fixed-point ones.
+checks (30-50 s, mostly compile) are marked slow; tests/test_tune.py has the fixed-point ones.
 """
 
 from __future__ import annotations

@@ -1,4 +1,6 @@
-"""Gradients through the rollout: finite, equal to finite differences, plain and under vmap."""
+"""`tune` and its rollout (ehsjax/_batch/_tune.py): gradients through the rollout, finite,
+equal to finite differences, plain and under vmap; the constraints, bad input and the
+report of a non-finite gradient."""
 
 import jax
 import jax.numpy as jnp
