@@ -1,7 +1,6 @@
-"""Beyond the paper: sampled-data control (ZOH, noise) and Monte Carlo robustness.
-The order-4 EHS with spool dynamics is tested in tests/test_ehs_valve.py."""
-
-import json
+"""The sampled-data loop (ehsjax/_loop/_sampled.py): ZOH exact on a linear plant, bounded
+seeded measurement noise, the continuous loop as Ts -> 0, the held rates, bad input.
+Monte Carlo is tested in tests/test_montecarlo.py."""
 
 import jax
 import jax.numpy as jnp
@@ -10,18 +9,11 @@ import pytest
 from helpers import zero_f
 
 import ehsjax as ej
-from ehsjax._batch._montecarlo import (
-    MC_PARAMETERS,
-    check_montecarlo,
-    montecarlo,
-    parameter_box,
-)
 from ehsjax._loop._sampled import sampled_batch, simulate_sampled
 
 OPT25 = ej.Options(metric_dt=2.5e-3)
 
 
-# ---- sampled data ----------------------------------------------------------------------
 G, D, X0 = (1.0, 2.0), (0.0, 0.5), (0.1, 0.0)
 KP, KI, KD, R = 3.0, 1.0, 0.5, 0.3
 
@@ -143,48 +135,3 @@ def test_sampled_bad_inputs(kw, match):
     kw = {"t1": 1.0, **kw}
     with pytest.raises(ValueError, match=match.replace("(", r"\(")):
         simulate_sampled(ej.ehs_preset("paper"), ej.PID(), None, **kw)
-
-
-# ---- Monte Carlo -------------------------------------------------------------------------
-def test_montecarlo_validation():
-    for bad in (0.0, 1.0, -0.1, float("nan"), 1.5):
-        with pytest.raises(ValueError, match="spread"):
-            check_montecarlo(4, bad)
-    for bad in (0, -3, 2.5, True):
-        with pytest.raises(ValueError, match="samples"):
-            check_montecarlo(bad, 0.2)
-    plant = ej.ehs_preset("paper")
-    with pytest.raises(ValueError, match="nosuch"):
-        parameter_box(plant, 0.2, ("m", "nosuch"))
-    with pytest.raises(ValueError, match="spread"):
-        montecarlo(plant, ej.PID(), 4, 0.0)
-    box = parameter_box(plant, 0.2)
-    assert set(box) == set(MC_PARAMETERS)
-    assert box["m"] == pytest.approx((0.327 * 0.8, 0.327 * 1.2))
-
-
-def test_montecarlo_tiny_run_and_cli(tmp_path):
-    from ehsjax._app._cli import build_parser
-
-    parser = build_parser()
-    out = tmp_path / "mc.npz"
-    args = parser.parse_args(["montecarlo", "--controller", "pid", "--samples", "4", "--spread", "0.2", "--seed", "3",
-                              "--t1", "0.5", "--out", str(out), "--plot", str(tmp_path / "mc.png")])
-    assert args.func(args) == 0
-    z = np.load(out)
-    meta = json.loads(str(z["meta"]))
-    table = meta["montecarlo"]["table"]
-    assert table["samples"] == 4 and 0.0 <= table["fraction_stable"] <= 1.0
-    q = [v for v in table["max_abs_error_steady"] if v is not None]
-    assert q == sorted(q)
-    plant = ej.ehs_preset("paper")
-    for n in MC_PARAMETERS:
-        v = z[f"param_{n}"]
-        base = plant.parameters()[n]
-        assert np.all(v >= 0.8 * base - 1e-30) and np.all(v <= 1.2 * base + 1e-30)
-    assert (tmp_path / "mc.png").stat().st_size > 0
-    # the function gives the same table (same seed -> same plants)
-    mc = montecarlo(plant, ej.PID(), 4, 0.2, 3, 0.5, progress=False)
-    assert mc.table == table
-    np.testing.assert_array_equal(mc.sweep.params["beta"], z["param_beta"])
-    assert ej.plot.fig_montecarlo(mc) is not None
