@@ -7,6 +7,14 @@ jax.config.update("jax_enable_x64", True)
 import pytest
 
 
+@pytest.fixture(scope="module")
+def loop():
+    """The paper's EHS under the PID: the loop of the scenario, falsification,
+    robust-tuning and plant-box tests."""
+    plant = ehsjax.make_plant("ehs", "paper")
+    return plant, ehsjax.make_controller("pid", plant)
+
+
 def pytest_addoption(parser):
     parser.addoption("--runslow", action="store_true", default=False, help="run tests marked slow")
 

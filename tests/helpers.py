@@ -1,7 +1,10 @@
 """What several test files share: random closed-loop states, time derivatives along the
-flow, a chain-plant controller, the tuning cost, a file written for the CLI, and the
-check that the CLI refuses an input (exit code 2, a message naming the value)."""
+flow, a chain-plant controller, the tuning cost, a file written for the CLI, the check
+that the CLI refuses an input (exit code 2, a message naming the value), a strict JSON
+reader, and the horizon and spec of the scenario, falsification, robust-tuning and
+plant-box tests."""
 
+import json
 import math
 
 import jax
@@ -81,3 +84,18 @@ def refused(capsys, argv, *words) -> str:
     for w in words:
         assert w in err, (w, err)
     return err
+
+
+# The scenario, falsification, robust-tuning and plant-box tests run the PID on the EHS
+# (the `loop` fixture of conftest.py) over this short horizon, against this spec.
+SCENARIO_T1 = 0.2  # steady window [0.1, 0.2] s
+SCENARIO_SPEC = ej.Spec(e_max=4e-3, u_max=150.0)
+
+
+def strict_loads(text):
+    """`json.loads` that refuses the non-strict constants `NaN`, `Infinity`, `-Infinity`."""
+
+    def bad(c):
+        raise ValueError(f"non-strict JSON constant {c}")
+
+    return json.loads(text, parse_constant=bad)
