@@ -29,7 +29,7 @@ _SOLVERS = {
 
 
 # Where each explicit method's stability function crosses |R(x)| = 1 on the negative
-# real axis (computed by one step of y' = x y; tests/test_solver_stability.py checks it).
+# real axis (computed by one step of y' = x y; tests/test_solver.py checks it).
 REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51, "heun": 2.0,
                            "ralston": 2.0, "euler": 2.0}
 
@@ -164,7 +164,7 @@ class Solver(eqx.Module):
 
 
 # The default, chosen by measurement on the scaled loop (benchmarks/solver_choice.py;
-# the accuracy test is tests/test_closed_loop.py): Dopri8 at rtol = atol = 1e-9 on the
+# the accuracy test is tests/test_continuous.py): Dopri8 at rtol = atol = 1e-9 on the
 # scaled states keeps the error signal of every loop (PID, BSC, proposed-revised, the
 # order-4 valve plant) within 1e-8 m of REFERENCE_SOLVER over 2 s, in the fewest
 # wall-seconds of Tsit5 / Dopri5 / Dopri8 at 1e-7..1e-9 (Tsit5 needs 1e-9 for the PID

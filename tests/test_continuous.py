@@ -1,4 +1,5 @@
-"""The closed loop: tracking of the paper's PID and BSC, the default solver, bad input."""
+"""The continuous closed loop (`simulate`, ehsjax/_loop/_continuous.py): tracking of the
+paper's PID and BSC, the default solver against a tight reference, no recompiles, bad input."""
 
 import numpy as np
 import pytest
