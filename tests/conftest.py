@@ -15,6 +15,23 @@ def loop():
     return plant, ehsjax.make_controller("pid", plant)
 
 
+@pytest.fixture(scope="session")
+def digital_run():
+    """proposed-revised on the paper's EHS, sampled with a one-sample delay, Gaussian
+    noise, a quantiser and an input limit: `(controller, SampledSimulation)`."""
+    from helpers import DIGITAL_BITS as BITS
+    from helpers import DIGITAL_LIM as LIM
+    from helpers import DIGITAL_TS as TS
+    from helpers import PAPER_PLANT as PLANT
+
+    from ehsjax._loop._sampled import simulate_sampled
+
+    c = ehsjax.make_controller("proposed-revised", PLANT)
+    s = simulate_sampled(PLANT, c, None, 0.05, TS, controller_update="zoh", delay=1, bits=BITS, y_range=(0.0, 0.5),
+                         noise=2e-5, noise_model="gaussian", seed=3, u_limit=LIM)
+    return c, s
+
+
 def pytest_addoption(parser):
     parser.addoption("--runslow", action="store_true", default=False, help="run tests marked slow")
 

@@ -1,14 +1,16 @@
 """What several test files share: random closed-loop states, time derivatives along the
 flow, a chain-plant controller, the tuning cost, a file written for the CLI, the check
 that the CLI refuses an input (exit code 2, a message naming the value), a strict JSON
-reader, and the horizon and spec of the scenario, falsification, robust-tuning and
-plant-box tests."""
+reader, the horizon and spec of the scenario, falsification, robust-tuning and
+plant-box tests, and the digital step run over a recorded sequence."""
 
 import json
 import math
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 import ehsjax as ej
 from ehsjax._app._cli import main
@@ -99,3 +101,29 @@ def strict_loads(text):
         raise ValueError(f"non-strict JSON constant {c}")
 
     return json.loads(text, parse_constant=bad)
+
+
+# The digital loop of tests/test_discrete.py and tests/test_export.py (the `digital_run`
+# fixture of conftest.py): the paper's EHS sampled at DIGITAL_TS with an input limit and
+# a quantiser of DIGITAL_BITS bits.
+PAPER_PLANT = ej.ehs_preset("paper")
+DIGITAL_TS, DIGITAL_LIM, DIGITAL_BITS = 1e-3, 90.0, 12
+
+
+@eqx.filter_jit
+def _scan(d, c, ys):
+    def body(cs, inp):
+        k, y = inp
+        u, cs = d.step(cs, y, k)
+        return cs, u
+
+    c, us = jax.lax.scan(body, c, (jnp.arange(ys.shape[0]), ys))
+    return us, c
+
+
+def run_step(d, ys, c=None):
+    """The step of the discretised controller `d` over a recorded sequence `ys` (one
+    compiled scan); returns `(u, final controller state)`."""
+    c = d.init() if c is None else c
+    us, c = _scan(d, c, jnp.asarray(np.asarray(ys, np.float64)))
+    return np.asarray(us), c

@@ -1,5 +1,7 @@
-"""The digital controller: discretisation methods, the sampled loop that runs its step,
-delay / quantisation / noise / saturation, and bad input."""
+"""The digital controller's step (`discretize`, ehsjax/_loop/_discrete.py): the
+discretisation methods, the sampled loop that runs the step with delay / quantisation /
+noise / saturation, and bad input. The exported artefact is tested in tests/test_export.py,
+the sample-rate search in tests/test_sample_rate.py."""
 
 from typing import ClassVar
 
@@ -9,13 +11,16 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from helpers import DIGITAL_BITS as BITS
+from helpers import DIGITAL_LIM as LIM
+from helpers import DIGITAL_TS as TS
+from helpers import PAPER_PLANT as PLANT
+from helpers import run_step
 
 import ehsjax as ej
 from ehsjax._controller._base import AbstractController
 from ehsjax._loop._discrete import discretize
 from ehsjax._loop._sampled import simulate_sampled
-
-PLANT = ej.ehs_preset("paper")
 
 
 def _step_jit():
@@ -28,22 +33,6 @@ def _y_sequence(n, seed=0):
     return 0.25 + 0.01 * np.sin(np.arange(n) * 0.05) + 1e-5 * rng.standard_normal(n)
 
 
-@eqx.filter_jit
-def _scan(d, c, ys):
-    def body(cs, inp):
-        k, y = inp
-        u, cs = d.step(cs, y, k)
-        return cs, u
-
-    c, us = jax.lax.scan(body, c, (jnp.arange(ys.shape[0]), ys))
-    return us, c
-
-
-def _run(d, ys, c=None):
-    """The step over a recorded sequence (one compiled scan)."""
-    c = d.init() if c is None else c
-    us, c = _scan(d, c, jnp.asarray(np.asarray(ys, np.float64)))
-    return np.asarray(us), c
 
 
 # ---- the step ------------------------------------------------------------------------
@@ -102,7 +91,7 @@ def test_zoh_of_a_linear_part_is_the_continuous_solution_at_the_samples():
     ctrl = _linear_user()
     ys = _y_sequence(20)
     d = discretize(ctrl, PLANT, None, Ts, method="zoh")
-    _, c_end = _run(d, ys)
+    _, c_end = run_step(d, ys)
 
     def f(t, x, args):
         return ctrl.A @ x + ctrl.B * args
@@ -117,10 +106,10 @@ def test_zoh_of_a_linear_part_is_the_continuous_solution_at_the_samples():
     # Euler on the same sequence is far off (unstable fast mode), and a controller that
     # declares no linear part gets Euler from "zoh"
     e = discretize(ctrl, PLANT, None, Ts, method="euler")
-    _, c_eu = _run(e, ys)
+    _, c_eu = run_step(e, ys)
     assert np.max(np.abs(np.asarray(c_eu["controller"]["x"]) - np.asarray(x))) > 1e3 * np.max(np.abs(x))
     z = discretize(_linear_user(declare=False), PLANT, None, Ts, method="zoh")
-    _, c_z = _run(z, ys)
+    _, c_z = run_step(z, ys)
     np.testing.assert_array_equal(np.asarray(c_z["controller"]["x"]), np.asarray(c_eu["controller"]["x"]))
 
 
@@ -206,17 +195,6 @@ def test_gradient_through_the_discretised_step_is_finite_and_matches_differences
 
 
 # ---- the sampled loop on the step ------------------------------------------------------
-TS, LIM, BITS = 1e-3, 90.0, 12
-
-
-@pytest.fixture(scope="module")
-def digital_run():
-    c = ej.make_controller("proposed-revised", PLANT)
-    s = simulate_sampled(PLANT, c, None, 0.05, TS, controller_update="zoh", delay=1, bits=BITS, y_range=(0.0, 0.5),
-                         noise=2e-5, noise_model="gaussian", seed=3, u_limit=LIM)
-    return c, s
-
-
 def test_sampled_loop_with_delay_quantisation_noise_and_saturation(digital_run):
     c, s = digital_run
     Ts, lim, bits = TS, LIM, BITS
@@ -235,7 +213,7 @@ def test_sampled_loop_with_delay_quantisation_noise_and_saturation(digital_run):
     assert s.meta["quantisation"]["bits"] == bits and s.meta["delay_samples"] == 1
     # the step reproduces the loop's u_k from the loop's own measurements
     d = discretize(c, PLANT, None, Ts, method="zoh", delay=1, u_limit=lim)
-    us, _ = _run(d, sm["y_meas"])
+    us, _ = run_step(d, sm["y_meas"])
     np.testing.assert_allclose(us, sm["u"], rtol=1e-12)
 
 
@@ -260,153 +238,3 @@ def test_discretize_bad_input():
         discretize(ej.PID(), PLANT, None, 0)
     with pytest.raises(ValueError, match="delay=3"):
         discretize(ej.PID(), PLANT, None, 1e-3, delay=3)
-
-
-# ---- export ---------------------------------------------------------------------------
-MAIN_C = r"""#include <stdio.h>
-#include "ehsjax_ctrl.h"
-int main(void) {
-    double c[EHSJAX_CTRL_NX], y[EHSJAX_CTRL_NY];
-    ehsjax_ctrl_init(c);
-    for (int64_t k = 0;; k++) {
-        for (int i = 0; i < EHSJAX_CTRL_NY; i++)
-            if (scanf("%lf", &y[i]) != 1) return 0;
-        printf("%.17g\n", ehsjax_ctrl_step(c, y, k));
-    }
-}
-"""
-
-
-def test_exported_c_program_gives_the_jax_step(digital_run, tmp_path):
-    import shutil
-    import subprocess
-
-    from ehsjax._loop._export import export_controller, load_controller
-
-    c, s = digital_run
-    d = discretize(c, PLANT, None, TS, method="zoh", delay=1, u_limit=LIM)
-    out = tmp_path / "ctrl"
-    man = export_controller(d, out)
-    assert sorted(p.name for p in out.iterdir()) == ["ehsjax_ctrl.c", "ehsjax_ctrl.h", "manifest.json",
-                                                      "step.stablehlo"]
-    assert man["Ts_s"] == TS and man["design"]["delay_samples"] == 1 and man["outputs"][0]["unit"] == "V"
-    ys = np.asarray(s.samples["y_meas"])  # the loop's recorded measurements
-    u_jax, _ = _run(d, ys)
-    # the serialized StableHLO, loaded back
-    art = load_controller(out)
-    cf = art.init()
-    u_hlo = []
-    for k, y in enumerate(ys):
-        u, cf = art.step(cf, y, k)
-        u_hlo.append(float(u))
-    np.testing.assert_allclose(u_hlo, u_jax, rtol=1e-12)
-    cc = shutil.which("cc") or shutil.which("gcc")
-    if cc is None:
-        pytest.skip("no C compiler (cc/gcc) on PATH: the generated C source is not compiled here")
-    (out / "main.c").write_text(MAIN_C)
-    subprocess.run([cc, "-std=c99", "-O2", "-Wall", "-Werror", "-o", str(tmp_path / "prog"), str(out / "main.c"),
-                    str(out / "ehsjax_ctrl.c"), "-lm"], check=True, capture_output=True, text=True)
-    run = subprocess.run([str(tmp_path / "prog")], input="\n".join(f"{v:.17g}" for v in ys), capture_output=True,
-                         text=True, check=True)
-    u_c = np.asarray([float(v) for v in run.stdout.split()])
-    assert u_c.shape == u_jax.shape
-    assert np.any(np.abs(u_jax) < LIM)  # not only the saturated values
-    np.testing.assert_allclose(u_c, u_jax, rtol=1e-12, atol=0)
-
-
-def test_export_refuses_bad_paths_and_other_versions(tmp_path):
-    import json
-
-    from ehsjax._loop._export import export_controller, load_controller
-
-    d = discretize(ej.PID(), PLANT, None, 1e-3, method="zoh")
-    blocker = tmp_path / "file"
-    blocker.write_text("x")
-    with pytest.raises(ValueError, match="not a folder"):
-        export_controller(d, blocker)
-    with pytest.raises(ValueError, match="does not exist"):
-        export_controller(d, tmp_path / "missing" / "ctrl")
-    other = tmp_path / "other"
-    other.mkdir()
-    (other / "notes.txt").write_text("keep")
-    with pytest.raises(ValueError, match="not an ehsjax export"):
-        export_controller(d, other)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["file", "other"]  # nothing half-written
-    ro = tmp_path / "ro"
-    ro.mkdir()
-    ro.chmod(0o500)
-    try:
-        import os
-
-        if not os.access(ro, os.W_OK):  # (root can write anywhere)
-            with pytest.raises(ValueError, match="not writable"):
-                export_controller(d, ro / "ctrl")
-    finally:
-        ro.chmod(0o700)
-    good = tmp_path / "good"
-    export_controller(d, good)
-    export_controller(d, good)  # an earlier export is replaced whole
-    assert len(list(tmp_path.glob(".good.*"))) == 0
-    m = json.loads((good / "manifest.json").read_text())
-    m["ehsjax_version"] = "0.0.1-other"
-    (good / "manifest.json").write_text(json.dumps(m))
-    with pytest.raises(ValueError, match="0.0.1-other"):
-        load_controller(good)
-
-
-# ---- the sample rate a design needs ---------------------------------------------------------
-@pytest.mark.slow
-def test_sample_rate_search_lanes_equal_single_runs_and_limits_follow_the_spec():
-    plant = ej.ChainPlant((1.0, 2.0), (0.0, 0.5), (0.1, 0.0), f=lambda x: jnp.zeros_like(x))
-    ref = ej.SineSumReference(0.3, 0.0, 0.0)
-    pid = ej.PID(3.0, 1.0, 0.5)
-    opt = ej.Options(metric_dt=0.2)  # one metric point per interval at every Ts of the grid
-    grid = (0.02, 0.05, 0.2)
-    r = ej.sample_rate_search(plant, pid, ref, 0.8, grid=grid, methods=("euler", "zoh"), bisect=1, options=opt,
-                              factor=1.5)
-    limit = 1.5 * r["continuous"]["max_abs_error_steady"]
-    assert r["continuous"]["max_abs_error_steady"] > 0
-    for row in r["rows"]:
-        s = simulate_sampled(plant, pid, ref, 0.8, row["Ts"], options=opt, controller_update=row["method"],
-                             save_samples=False)
-        assert s.result == row["result"]
-        if s.result == 0:
-            assert row["max_abs_error_steady"] == pytest.approx(s.metrics["max_abs_error_steady"], rel=1e-9)
-        assert row["meets_spec"] == (s.result == 0 and s.metrics["max_abs_error_steady"] <= limit)
-    for lim in r["limits"]:
-        rows = [x for x in r["rows"] if x["method"] == lim["method"]]
-        passing = [x["Ts"] for x in rows if x["meets_spec"]]
-        assert lim["Ts_max"] == (max(passing) if passing else None)
-        if lim["first_failing_Ts"] is not None and lim["Ts_max"] is not None:
-            assert lim["first_failing_Ts"] > lim["Ts_max"]
-            assert not [x for x in rows if x["Ts"] == lim["first_failing_Ts"]][0]["meets_spec"]
-
-
-def test_sample_rate_bad_input():
-    plant = ej.ehs_preset("paper")
-    with pytest.raises(ValueError, match="Ts=0.5"):
-        ej.sample_rate_search(plant, ej.PID(), None, 0.2, grid=(1e-3, 0.5))
-    with pytest.raises(ValueError, match="method='rk4'"):
-        ej.sample_rate_search(plant, ej.PID(), None, 0.2, methods=("rk4",))
-    with pytest.raises(ValueError, match="bits=40"):
-        ej.sample_rate_search(plant, ej.PID(), None, 0.2, quantisations=(40,))
-    with pytest.raises(ValueError, match="delay=2"):
-        ej.sample_rate_search(plant, ej.PID(), None, 0.2, delays=(2,))
-
-
-def test_sample_rate_cli_refuses_bad_input_before_computing(tmp_path, capsys):
-    from ehsjax._app._cli import main
-
-    assert main(["sample-rate", "--bits", "40", "--out", str(tmp_path / "a.json")]) == 2
-    assert "--bits" in capsys.readouterr().err
-    assert main(["sample-rate", "--controllers", "nope", "--out", str(tmp_path / "a.json")]) == 2
-    assert main(["sample-rate", "--out", str(tmp_path / "missing" / "a.json")]) == 2
-    assert main(["sample-rate", "--out", str(tmp_path / "a.npz")]) == 2
-    assert "--out must end in .json" in capsys.readouterr().err
-    assert main(["sample-rate", "--grid", "1e-3"]) == 2
-    assert "--out FILE.json is required" in capsys.readouterr().err
-    # the older flag still works, with a deprecation message
-    assert main(["sample-rate", "--bits", "40", "--json", str(tmp_path / "a.json")]) == 2
-    err = capsys.readouterr().err
-    assert "--json is deprecated" in err and "--bits" in err
-    assert not list(tmp_path.iterdir())
