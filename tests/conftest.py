@@ -32,6 +32,21 @@ def digital_run():
     return c, s
 
 
+@pytest.fixture(scope="session")
+def basic():
+    """The cheap results (a short simulation, a 2-configuration sweep, a certificate)."""
+    import numpy as np
+    from helpers import RESULTS_T1 as T1
+
+    plant = ehsjax.ehs_preset("paper")
+    c = ehsjax.make_controller("pid", plant)
+    return {
+        "Simulation": ehsjax.simulate(plant, c, t1=T1),
+        "SweepResult": ehsjax.sweep(plant, c, {"Kp": np.array([300.0, 600.0]), "Ki": np.array([5e3, 9e3])}, t1=T1),
+        "Certificate": ehsjax.certify(ehsjax.make_controller("proposed-revised", plant), plant),
+    }
+
+
 def pytest_addoption(parser):
     parser.addoption("--runslow", action="store_true", default=False, help="run tests marked slow")
 

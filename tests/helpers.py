@@ -88,6 +88,11 @@ def refused(capsys, argv, *words) -> str:
     return err
 
 
+# The horizon of the results of tests/test_results.py and tests/test_metrics.py (the
+# `basic` fixture of conftest.py).
+RESULTS_T1 = 0.2
+
+
 # The scenario, falsification, robust-tuning and plant-box tests run the PID on the EHS
 # (the `loop` fixture of conftest.py) over this short horizon, against this spec.
 SCENARIO_T1 = 0.2  # steady window [0.1, 0.2] s

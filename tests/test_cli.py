@@ -1,4 +1,5 @@
-"""The command line: outputs, and bad input -> exit code 2 before anything is compiled."""
+"""The command line (ehsjax/_app/_cli): outputs, bad input -> exit code 2 before anything is
+compiled, and one grammar (version, help, defaults, deprecated flags) for every command."""
 
 import json
 
@@ -6,6 +7,7 @@ import numpy as np
 import pytest
 from helpers import refused, write_file
 
+import ehsjax as ej
 from ehsjax._app._cli import main
 from ehsjax._loop._options import DEFAULT_SOLVER
 from ehsjax.app import run_reproduce
@@ -128,3 +130,48 @@ def test_failed_run_writes_strict_json_with_the_umask(tmp_path, capsys):
     assert any("controllers.pid.rms_error_steady" in n for n in doc["notes"])
     assert stat.S_IMODE((tmp_path / "rep" / "metrics.json").stat().st_mode) == 0o644
     assert _no_temp_files(tmp_path) == [] and _no_temp_files(tmp_path / "rep") == []
+
+
+# ---- one CLI grammar ----------------------------------------------------------------------------
+def test_cli_version_help_defaults_and_deprecated_flags(capsys):
+    from ehsjax._app._cli import build_parser, main
+
+    with pytest.raises(SystemExit) as e:
+        main(["--version"])
+    assert e.value.code == 0 and capsys.readouterr().out.startswith("ehsjax ")
+    parser = build_parser()
+    sub = {a.dest: a for a in parser._actions}["command"].choices
+    for name, p in sub.items():
+        text = p.format_help()
+        assert "--quiet" in text and "--out" in text, name
+    tune_help = sub["tune"].format_help()
+    import inspect
+
+    api = inspect.signature(ej.tune).parameters
+    args = sub["tune"].parse_args(["--out", "x.json"])
+    assert args.steps == api["steps"].default and args.learning_rate == api["learning_rate"].default
+    assert "--learning-rate" in tune_help and "(default: 0.05)" in tune_help and "--lr " not in tune_help
+    assert "horizon [s]" in sub["sweep"].format_help() and "(default: 2.0)" in sub["sweep"].format_help()
+    old = sub["tune"].parse_args(["--out", "x.json", "--lr", "0.2"])
+    assert old.learning_rate == 0.2 and "--lr is deprecated" in capsys.readouterr().err
+    c = sub["certify"].parse_args(["--json", "c.json"])
+    assert c.json == "c.json" and "--json is deprecated" in capsys.readouterr().err
+    assert sub["certify"].parse_args(["--out", "c.json"]).json == "c.json"
+
+
+def test_flags_that_do_not_apply_are_refused(tmp_path, capsys):
+    from ehsjax._app._cli import main
+
+    assert main(["reproduce", "--plant-model", "ehs-valve", "--out", str(tmp_path / "rep")]) == 2
+    assert "--plant-model does not apply to reproduce" in capsys.readouterr().err
+    assert not (tmp_path / "rep").exists()
+
+
+def test_the_simulate_file_is_an_ehsjax_result(tmp_path):
+    from ehsjax._app._cli import main
+
+    out = tmp_path / "pid.npz"
+    assert main(["simulate", "--controller", "pid", "--t1", "0.1", "--quiet", "--out", str(out)]) == 0
+    sim = ej.load(out)
+    assert isinstance(sim, ej.Simulation) and sim.result == 0 and "settling_time" in sim.metrics
+    assert "meta" in np.load(out).files

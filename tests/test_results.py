@@ -1,7 +1,7 @@
-"""Results a user can keep: save -> ehsjax.load round-trips every field (and in a fresh
-process plots and summarises), bad files are refused naming the file, nothing is ever
-unpickled; step-response metrics against python-control's `step_info` on linear loops;
-damaged checkpoint chunks on resume."""
+"""Results a user can keep (ehsjax/_core/_result.py): save -> ehsjax.load round-trips
+every field (and in a fresh process plots and summarises), bad files are refused naming
+the file, nothing is ever unpickled. The step-response metrics are tested in
+tests/test_metrics.py, damaged checkpoint chunks in tests/test_checkpoint.py."""
 
 from __future__ import annotations
 
@@ -13,24 +13,11 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import RESULTS_T1 as T1
+from helpers import SCENARIO_SPEC as SPEC
 
 import ehsjax as ej
 from ehsjax._core._result import FORMAT_VERSION, HEADER
-
-T1 = 0.2
-SPEC = ej.Spec(e_max=4e-3, u_max=150.0)
-
-
-@pytest.fixture(scope="module")
-def basic():
-    """The cheap results (a short simulation, a 2-configuration sweep, a certificate)."""
-    plant = ej.ehs_preset("paper")
-    c = ej.make_controller("pid", plant)
-    return {
-        "Simulation": ej.simulate(plant, c, t1=T1),
-        "SweepResult": ej.sweep(plant, c, {"Kp": np.array([300.0, 600.0]), "Ki": np.array([5e3, 9e3])}, t1=T1),
-        "Certificate": ej.certify(ej.make_controller("proposed-revised", plant), plant),
-    }
 
 
 @pytest.fixture(scope="module")
@@ -217,181 +204,3 @@ def test_plotting_without_a_successful_run_is_refused(basic):
         sim.plot()
     with pytest.raises(ValueError, match="unknown metric 'nope'"):
         basic["SweepResult"].plot(metric="nope")
-
-
-# ---- step-response metrics against python-control ---------------------------------------------
-LOOPS = [  # (c1, c2, g1, g2, Kp, Ki, Kd): x1' = -c1 x1 + g1 x2, x2' = -c2 x2 + g2 u, PID on x1
-    (0.5, 1.0, 1.0, 2.0, 3.0, 1.0, 0.5),  # underdamped: overshoot about 17%, settling 3.6 s
-    (2.0, 3.0, 1.0, 2.0, 8.0, 10.0, 1.0),  # no overshoot: rise 0.65 s, settling 2.6 s
-]
-
-
-@pytest.mark.parametrize("loop", [LOOPS[0], pytest.param(LOOPS[1], marks=pytest.mark.slow)])
-def test_step_metrics_match_python_control(loop):
-    control = pytest.importorskip("control")
-    c1, c2, g1, g2, kp, ki, kd = loop
-    cc = np.array([c1, c2])
-    plant = ej.ChainPlant(g=[g1, g2], f=lambda x: -cc * x)
-    r = 1.0
-    sim = ej.simulate(plant, ej.PID(Kp=kp, Ki=ki, Kd=kd), ej.SineSumReference(r, [0.0], [1.0]), t1=12.0)
-    assert sim.result == 0
-    A = np.array([[-c1, g1, 0.0], [-g2 * kp, -c2 - g2 * kd, g2 * ki], [-1.0, 0.0, 0.0]])
-    B = np.array([[0.0], [g2 * kp], [1.0]])
-    T = sim.t_metric
-    _, y = control.step_response(control.ss(A, B, np.array([[1.0, 0.0, 0.0]]), 0.0), T)
-    y = r * np.asarray(y)
-    assert np.max(np.abs(y - (sim.error_metric + r))) < 1e-6  # the same loop, integrated by both
-    want = control.step_info(y, T, yfinal=r)
-    dt = T[1] - T[0]
-    m = sim.metrics
-    assert m["overshoot"] == pytest.approx(want["Overshoot"], abs=1e-3)
-    assert abs(m["rise_time"] - want["RiseTime"]) <= 2 * dt
-    assert abs(m["settling_time"] - want["SettlingTime"]) <= 2 * dt
-    # on the same samples the definitions agree exactly
-    same = control.step_info(sim.error_metric + r, T, yfinal=r)
-    assert (m["overshoot"], m["rise_time"], m["settling_time"]) == pytest.approx(
-        (same["Overshoot"], same["RiseTime"], same["SettlingTime"]), rel=1e-12)
-    e, u = y - r, np.asarray(sim.u_metric)
-    assert m["iae"] == pytest.approx(np.trapezoid(np.abs(e), T), rel=1e-5)
-    assert m["ise"] == pytest.approx(np.trapezoid(e * e, T), rel=1e-5)
-    assert m["itae"] == pytest.approx(np.trapezoid(T * np.abs(e), T), rel=1e-5)
-    assert m["input_energy"] == pytest.approx(np.trapezoid(u * u, T), rel=1e-12)
-    assert m["total_variation_u"] == pytest.approx(np.sum(np.abs(np.diff(u))), rel=1e-12)
-    assert m["steady_state_error"] == pytest.approx(sim.error_metric[-1], rel=1e-12)
-    # other thresholds: a 5% band settles no later, a 5-95% rise is no shorter
-    wide = ej.step_info(sim, rise=(0.05, 0.95), settling=0.05)
-    assert wide["settling_time"] <= m["settling_time"] and wide["rise_time"] >= m["rise_time"]
-    info5 = control.step_info(sim.error_metric + r, T, yfinal=r, SettlingTimeThreshold=0.05,
-                              RiseTimeLimits=(0.05, 0.95))
-    assert wide["settling_time"] == pytest.approx(info5["SettlingTime"], rel=1e-12)
-    assert wide["rise_time"] == pytest.approx(info5["RiseTime"], rel=1e-12)
-
-
-@pytest.mark.parametrize("kw", [dict(settling=0.0), dict(settling=1.0), dict(settling=-0.1), dict(rise=(0.9, 0.1)),
-                                dict(rise=(0.0, 0.9)), dict(rise=(0.1, 1.5)), dict(rise=0.5), dict(settling="2%")])
-def test_thresholds_outside_0_1_are_refused(basic, kw):
-    name = next(iter(kw))
-    with pytest.raises(ValueError, match=name):
-        ej.step_info(basic["Simulation"], **kw)
-
-
-def test_a_failed_run_has_inf_step_metrics_never_nan():
-    from ehsjax._core._metrics import step_metrics
-
-    t = np.linspace(0, 1, 11)
-    out = step_metrics(t, -np.ones(11), np.zeros(11), 1)
-    assert all(np.isinf(float(v)) for v in out.values())
-    flat = step_metrics(t, np.zeros(11), np.zeros(11), 0)  # no step to measure: times inf, integrals 0
-    assert np.isinf(float(flat["settling_time"])) and float(flat["iae"]) == 0.0
-
-
-# ---- checkpoints ------------------------------------------------------------------------------
-ARGS = ["sweep", "--controller", "pid", "--param", "Kp=300:600:2", "--param", "Ki=5000:15000:2", "--t1", "0.1",
-        "--chunk-size", "2"]
-
-
-@pytest.mark.slow
-def test_resume_recomputes_a_truncated_or_damaged_chunk(tmp_path, monkeypatch, capsys):
-    from ehsjax._app._cli import main
-    from ehsjax._batch import _checkpoint
-
-    full = tmp_path / "full.npz"
-    assert main(ARGS + ["--out", str(full)]) == 0
-    out = tmp_path / "run.npz"
-    real_save = _checkpoint.Checkpoint.save
-
-    def save_then_stop(self, i, o):
-        real_save(self, i, o)
-        if i == 1:
-            raise KeyboardInterrupt
-
-    monkeypatch.setattr(_checkpoint.Checkpoint, "save", save_then_stop)
-    with pytest.raises(KeyboardInterrupt):
-        main(ARGS + ["--out", str(out)])
-    monkeypatch.setattr(_checkpoint.Checkpoint, "save", real_save)
-    chunks = tmp_path / "run.npz.chunks"
-    c0, c1 = chunks / "chunk_00000.npz", chunks / "chunk_00001.npz"
-    c0.write_bytes(c0.read_bytes()[:100])  # truncated
-    c1.write_bytes(b"not a zip at all")  # damaged
-    assert main(ARGS + ["--resume", "--out", str(out)]) == 0
-    a, b = np.load(full), np.load(out)
-    for k in ("rms_error_steady", "settling_time", "result"):
-        np.testing.assert_array_equal(a[k], b[k])
-    rec = json.loads(str(b["meta"]))["checkpoint_chunks_recomputed"]
-    assert len(rec) == 2 and "chunk_00000.npz" in rec[0] and "chunk_00001.npz" in rec[1]
-
-
-def test_a_checkpoint_folder_that_cannot_be_created_is_refused_before_computing(tmp_path, capsys):
-    from ehsjax._app._cli import main
-
-    long = tmp_path / ("a" * 250 + ".npz")  # the file's name fits; OUT.chunks is too long
-    assert main(ARGS + ["--out", str(long)]) == 2
-    err = capsys.readouterr().err
-    assert "checkpoint folder" in err and "cannot be" in err and "Traceback" not in err
-    assert not list(tmp_path.iterdir())
-    with pytest.raises(ValueError, match="does not exist"):
-        ej.sweep(ej.ehs_preset("paper"), ej.PID(), {"Kp": [300.0]}, t1=0.1, checkpoint=tmp_path / "no" / "ck")
-
-
-# ---- one CLI grammar ----------------------------------------------------------------------------
-def test_cli_version_help_defaults_and_deprecated_flags(capsys):
-    from ehsjax._app._cli import build_parser, main
-
-    with pytest.raises(SystemExit) as e:
-        main(["--version"])
-    assert e.value.code == 0 and capsys.readouterr().out.startswith("ehsjax ")
-    parser = build_parser()
-    sub = {a.dest: a for a in parser._actions}["command"].choices
-    for name, p in sub.items():
-        text = p.format_help()
-        assert "--quiet" in text and "--out" in text, name
-    tune_help = sub["tune"].format_help()
-    import inspect
-
-    api = inspect.signature(ej.tune).parameters
-    args = sub["tune"].parse_args(["--out", "x.json"])
-    assert args.steps == api["steps"].default and args.learning_rate == api["learning_rate"].default
-    assert "--learning-rate" in tune_help and "(default: 0.05)" in tune_help and "--lr " not in tune_help
-    assert "horizon [s]" in sub["sweep"].format_help() and "(default: 2.0)" in sub["sweep"].format_help()
-    old = sub["tune"].parse_args(["--out", "x.json", "--lr", "0.2"])
-    assert old.learning_rate == 0.2 and "--lr is deprecated" in capsys.readouterr().err
-    c = sub["certify"].parse_args(["--json", "c.json"])
-    assert c.json == "c.json" and "--json is deprecated" in capsys.readouterr().err
-    assert sub["certify"].parse_args(["--out", "c.json"]).json == "c.json"
-
-
-def test_flags_that_do_not_apply_are_refused(tmp_path, capsys):
-    from ehsjax._app._cli import main
-
-    assert main(["reproduce", "--plant-model", "ehs-valve", "--out", str(tmp_path / "rep")]) == 2
-    assert "--plant-model does not apply to reproduce" in capsys.readouterr().err
-    assert not (tmp_path / "rep").exists()
-
-
-def test_the_simulate_file_is_an_ehsjax_result(tmp_path):
-    from ehsjax._app._cli import main
-
-    out = tmp_path / "pid.npz"
-    assert main(["simulate", "--controller", "pid", "--t1", "0.1", "--quiet", "--out", str(out)]) == 0
-    sim = ej.load(out)
-    assert isinstance(sim, ej.Simulation) and sim.result == 0 and "settling_time" in sim.metrics
-    assert "meta" in np.load(out).files
-
-
-def test_tuning_costs_select_their_tracking_term():
-    import jax.numpy as jnp
-
-    from ehsjax._batch._tune import TRACKING_TERMS, _raw_terms
-
-    ts = jnp.linspace(0.0, 2.0, 201)
-    e = 0.01 * jnp.cos(3.0 * ts) * jnp.exp(-ts)
-    em = jnp.stack([e, jnp.sin(ts)], axis=1)
-    w = np.asarray(ts) >= 1.0
-    en, tn = np.asarray(e), np.asarray(ts)
-    want = {"ise": np.mean(en[w] ** 2), "iae": np.mean(np.abs(en[w])), "itae": np.mean(tn[w] * np.abs(en[w]))}
-    for term in TRACKING_TERMS:
-        assert float(_raw_terms(ts, em, (1.0, 2.0), term)[0]) == pytest.approx(want[term], rel=1e-12)
-    assert float(_raw_terms(ts, em, (1.0, 2.0), True)[0]) == pytest.approx(want["itae"], rel=1e-12)
-    assert ej.CostWeights(tracking_term="iae").term() == "iae" and ej.CostWeights(itae=True).term() == "itae"
-    with pytest.raises(ValueError, match="tracking_term must be one of"):
-        ej.tune(ej.ehs_preset("paper"), ej.PID(), ["Kp"], t1=0.1, steps=1, weights=ej.CostWeights(tracking_term="l2"))

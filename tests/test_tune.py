@@ -209,3 +209,22 @@ def test_tune_reports_a_nonfinite_gradient_of_a_finite_rollout(monkeypatch):
     assert res.history["nonfinite_gradient"].all() and res.history["rejected"].all()
     assert res.meta["nonfinite_gradients"] == 2 and res.meta["events"][0]["kind"] == "nonfinite_gradient"
     assert any("non-finite gradient" in s and "Kp = " in s for s in lines)
+
+
+def test_tuning_costs_select_their_tracking_term():
+    import jax.numpy as jnp
+
+    from ehsjax._batch._tune import TRACKING_TERMS, _raw_terms
+
+    ts = jnp.linspace(0.0, 2.0, 201)
+    e = 0.01 * jnp.cos(3.0 * ts) * jnp.exp(-ts)
+    em = jnp.stack([e, jnp.sin(ts)], axis=1)
+    w = np.asarray(ts) >= 1.0
+    en, tn = np.asarray(e), np.asarray(ts)
+    want = {"ise": np.mean(en[w] ** 2), "iae": np.mean(np.abs(en[w])), "itae": np.mean(tn[w] * np.abs(en[w]))}
+    for term in TRACKING_TERMS:
+        assert float(_raw_terms(ts, em, (1.0, 2.0), term)[0]) == pytest.approx(want[term], rel=1e-12)
+    assert float(_raw_terms(ts, em, (1.0, 2.0), True)[0]) == pytest.approx(want["itae"], rel=1e-12)
+    assert ej.CostWeights(tracking_term="iae").term() == "iae" and ej.CostWeights(itae=True).term() == "itae"
+    with pytest.raises(ValueError, match="tracking_term must be one of"):
+        ej.tune(ej.ehs_preset("paper"), ej.PID(), ["Kp"], t1=0.1, steps=1, weights=ej.CostWeights(tracking_term="l2"))
