@@ -1,8 +1,9 @@
 """What several test files share: random closed-loop states, time derivatives along the
-flow, a chain-plant controller, the tuning cost, a file written for the CLI, the check
-that the CLI refuses an input (exit code 2, a message naming the value), a strict JSON
-reader, the horizon and spec of the scenario, falsification, robust-tuning and
-plant-box tests, and the digital step run over a recorded sequence."""
+flow, a chain-plant controller, the tracking-error dynamics of the proofs, the tuning
+cost, a file written for the CLI, the check that the CLI refuses an input (exit code 2,
+a message naming the value), a strict JSON reader, the horizon and spec of the scenario,
+falsification, robust-tuning and plant-box tests, and the digital step run over a
+recorded sequence."""
 
 import json
 import math
@@ -14,6 +15,7 @@ import numpy as np
 
 import ehsjax as ej
 from ehsjax._app._cli import main
+from ehsjax._core._math import odd_power
 from ehsjax._loop._continuous import vector_field
 from ehsjax._loop._options import metric_grid
 from ehsjax.lowlevel import resolve, rollout_terms
@@ -49,6 +51,21 @@ def chain_proposed(n, **kw):
     )
     args.update(kw)
     return ej.Proposed(**args)
+
+
+def expected_zdot(z, kappa, eta, iota, eps, g):
+    """The tracking-error dynamics of the proofs, z_i' = -kappa_i z_i - eta_i z_i^iota
+    + g_i z_{i+1} - g_{i-1} z_{i-1}."""
+    n = z.shape[0]
+    out = []
+    for i in range(n):
+        v = -kappa[i] * z[i] - eta[i] * odd_power(z[i], iota, eps[i])
+        if i < n - 1:
+            v = v + g[i] * z[i + 1]
+        if i > 0:
+            v = v - g[i - 1] * z[i - 1]
+        out.append(v)
+    return jnp.stack(out)
 
 
 def zero_f(x):
