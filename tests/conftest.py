@@ -8,6 +8,12 @@ import pytest
 
 
 @pytest.fixture(scope="module")
+def plant():
+    """The paper's EHS (`ehs_preset("paper")`)."""
+    return ehsjax.ehs_preset("paper")
+
+
+@pytest.fixture(scope="module")
 def loop():
     """The paper's EHS under the PID: the loop of the scenario, falsification,
     robust-tuning and plant-box tests."""

@@ -149,3 +149,10 @@ def run_step(d, ys, c=None):
     c = d.init() if c is None else c
     us, c = _scan(d, c, jnp.asarray(np.asarray(ys, np.float64)))
     return np.asarray(us), c
+
+
+# The sampled (digital) loop of the batch tests (tests/test_sweep.py, tests/test_montecarlo.py):
+# PID at 1 kHz with every option of the digital loop on: a one-sample delay, a 16-bit
+# sensor over the stroke, uniform noise of a quarter LSB (seeded)
+SAMPLED_T1 = 0.3
+SAMPLED_LOOP = ej.SampledLoop(Ts=1e-3, method="euler", delay=1, bits=16, noise=2e-6, seed=3)

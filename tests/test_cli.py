@@ -175,3 +175,30 @@ def test_the_simulate_file_is_an_ehsjax_result(tmp_path):
     sim = ej.load(out)
     assert isinstance(sim, ej.Simulation) and sim.result == 0 and "settling_time" in sim.metrics
     assert "meta" in np.load(out).files
+
+
+# ---- the sampled-loop flags of sweep and montecarlo ---------------------------------------------
+@pytest.mark.parametrize("extra, named", [
+    (["--sample-period", "0"], "--sample-period"),
+    (["--sample-period", "1.0"], "--sample-period"),
+    (["--sample-period", "1e-3", "--bits", "40"], "--bits"),
+    (["--sample-period", "1e-3", "--delay", "2"], "delay=2"),
+    (["--sample-period", "1e-3", "--method", "rk4"], "method='rk4'"),
+    (["--sample-period", "1e-3", "--bits", "16", "--y-range", "0.3,0.4"], "does not contain the reference"),
+    (["--sample-period", "1e-3", "--y-range", "0,0.5"], "--bits"),
+    (["--sample-period", "1e-3", "--noise", "-1"], "--noise"),
+    (["--sample-period", "1e-3", "--noise-model", "pink"], "noise_model='pink'"),
+    (["--sample-period", "1e-3", "--u-limit", "0"], "--u-limit"),
+    (["--sample-period", "1e-3", "--interval-steps", "0"], "--interval-steps"),
+    (["--delay", "1"], "--sample-period"),
+])
+@pytest.mark.parametrize("command", ["sweep", "montecarlo"])
+def test_cli_sampled_flags_refuse_bad_input_with_exit_2_and_no_file(tmp_path, capsys, command, extra, named):
+    from ehsjax._app._cli import main
+
+    out = tmp_path / "r.npz"
+    base = (["sweep", "--controller", "pid", "--param", "Kp=300:500:2", "--t1", "0.3"] if command == "sweep" else
+            ["montecarlo", "--controller", "pid", "--samples", "2", "--t1", "0.3"])
+    assert main(base + extra + ["--out", str(out), "--yes"]) == 2
+    assert named in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())

@@ -8,11 +8,6 @@ import ehsjax as ej
 
 
 @pytest.fixture(scope="module")
-def plant():
-    return ej.ehs_preset("paper")
-
-
-@pytest.fixture(scope="module")
 def pid_run(plant):
     return ej.simulate(plant, ej.PID(), t1=4.0)
 

@@ -1,10 +1,13 @@
-"""Monte Carlo robustness (ehsjax/_batch/_montecarlo.py): the checks of its input, and a
-tiny run through the function and the command line."""
+"""Monte Carlo robustness (ehsjax/_batch/_montecarlo.py): the checks of its input, a tiny
+run through the function and the command line, and runs on the sampled (digital) loop
+(`montecarlo(..., sampled=...)`)."""
 
 import json
 
 import numpy as np
 import pytest
+from helpers import SAMPLED_LOOP as LOOP
+from helpers import SAMPLED_T1 as T1
 
 import ehsjax as ej
 from ehsjax._batch._montecarlo import (
@@ -57,3 +60,29 @@ def test_montecarlo_tiny_run_and_cli(tmp_path):
     assert mc.table == table
     np.testing.assert_array_equal(mc.sweep.params["beta"], z["param_beta"])
     assert ej.plot.fig_montecarlo(mc) is not None
+
+
+# ---- on the sampled (digital) loop ---------------------------------------------------------
+def test_montecarlo_runs_the_sampled_loop(plant):
+    # the same loop and the same drawn parameter as the sampled sweep of tests/test_sweep.py: one compiled sweep
+    mc = montecarlo(plant, ej.PID(), 3, spread=0.5, seed=2, t1=T1, names=("Fext",), sampled=LOOP, chunk_size=3)
+    assert mc.sweep.result.tolist() == [0, 0, 0] and mc.table["stable"] == 3
+    assert np.all(np.isfinite(mc.sweep.metrics["max_abs_error_steady"]))
+    s = mc.sweep.meta["sampled_loop"]
+    assert (s["method"], s["delay_samples"], s["bits"], s["n_samples"]) == ("euler", 1, 16, 300)
+
+
+@pytest.mark.slow
+def test_montecarlo_members_are_simulate_sampled_of_the_drawn_plants(plant):
+    loop = ej.SampledLoop(Ts=1e-3, method="zoh")
+    mc = montecarlo(plant, ej.PID(), 3, spread=0.1, seed=2, t1=T1, names=("m", "beta"), sampled=loop,
+                    chunk_size=3)
+    assert mc.sweep.result.tolist() == [0, 0, 0] and mc.table["stable"] == 3
+    for i in range(3):
+        pi = plant.replace(m=float(mc.sweep.params["m"][i]), beta=float(mc.sweep.params["beta"][i]))
+        s = ej.simulate_sampled(pi, ej.PID(), t1=T1, Ts=1e-3, controller_update="zoh", save_samples=False)
+        assert mc.sweep.metrics["max_abs_error_steady"][i] == pytest.approx(s.metrics["max_abs_error_steady"],
+                                                                            abs=1e-9)
+    # the sampled loop is not the continuous one
+    c = ej.simulate(pi, ej.PID(), t1=T1)
+    assert abs(c.metrics["max_abs_error_steady"] - s.metrics["max_abs_error_steady"]) > 1e-6

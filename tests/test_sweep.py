@@ -1,4 +1,5 @@
-"""Batched sweeps: equal to single runs, failures isolated, no recompiles, two devices."""
+"""Batched sweeps (ehsjax/_batch/_sweep.py): equal to single runs, failures isolated, no
+recompiles, two devices, and on the sampled (digital) loop (`sweep(..., sampled=...)`)."""
 
 import json
 import os
@@ -7,16 +8,13 @@ import sys
 
 import numpy as np
 import pytest
+from helpers import SAMPLED_LOOP as LOOP
+from helpers import SAMPLED_T1 as T1
 
 import ehsjax as ej
 from ehsjax._app._cli._sweep import parse_range
 from ehsjax._batch._params import grid, random_samples
 from ehsjax._batch._sweep import _batched, sweep
-
-
-@pytest.fixture(scope="module")
-def plant():
-    return ej.ehs_preset("paper")
 
 
 def test_sweep_equals_single_runs_and_isolates_failures(plant):
@@ -102,3 +100,61 @@ def test_two_cpu_devices_give_the_single_device_answer(plant):
     one = sweep(plant, ej.PID(), prm, t1=0.4, chunk_size=4, progress=False)
     assert two["result"] == one.result.tolist()
     np.testing.assert_allclose(two["rms"], one.metrics["rms_error_steady"], rtol=0, atol=2e-9)
+
+
+# ---- on the sampled (digital) loop: sweep(..., sampled=SampledLoop(...)) ------------------------------
+def _single(plant, loop=LOOP):
+    return ej.simulate_sampled(plant, ej.PID(), t1=T1, Ts=loop.Ts, controller_update=loop.method, delay=loop.delay,
+                               bits=loop.bits, noise=loop.noise, seed=loop.seed, save_samples=False)
+
+
+def test_sweep_members_are_simulate_sampled_and_a_diverging_member_is_flagged(plant):
+    # the middle member carries a 2 kN load: it leaves the stroke (code 1)
+    params = {"Fext": np.array([10.0, 2000.0, 400.0])}
+    r = sweep(plant, ej.PID(), params, t1=T1, chunk_size=3, progress=False, sampled=LOOP)
+    assert r.result.tolist() == [0, 1, 0]
+    assert not r.metrics["success"][1] and np.isinf(r.metrics["max_abs_error_steady"][1])
+    for i in (0, 2):
+        s = _single(plant.replace(Fext=float(params["Fext"][i])))
+        assert s.result == 0
+        assert r.num_steps[i] > 0
+        for k in ("max_abs_error_steady", "rms_error_steady", "peak_abs_error_transient", "max_abs_u"):
+            # vmapped arithmetic rounds differently; the adaptive steps then differ at the solver's tolerance
+            tol = 1e-6 if k == "max_abs_u" else 1e-9
+            assert np.isfinite(r.metrics[k][i])
+            assert r.metrics[k][i] == pytest.approx(s.metrics[k], abs=tol), k
+    # the two members differ, so the equality above is not that of a constant
+    assert abs(r.metrics["max_abs_u"][0] - r.metrics["max_abs_u"][2]) > 1.0
+    s = r.meta["sampled_loop"]
+    assert (s["Ts"], s["method"], s["delay_samples"], s["bits"], s["noise"], s["seed"]) == (1e-3, "euler", 1, 16,
+                                                                                            2e-6, 3)
+    assert s["y_range"] == [0.0, float(plant.L)] and s["interval_max_steps"] > 0
+    assert "DigitalController" in r.meta["loop"] and "per sampling interval" in r.meta["metric_grid"]
+
+
+@pytest.mark.parametrize("loop, kw, named", [
+    (ej.SampledLoop(Ts=0.5), {}, "Ts=0.5"),
+    (ej.SampledLoop(Ts=1e-3, bits=40), {}, "bits=40"),
+    (ej.SampledLoop(Ts=1e-3, delay=2), {}, "delay=2"),
+    (ej.SampledLoop(Ts=1e-3, method="rk4"), {}, "method='rk4'"),
+    (ej.SampledLoop(Ts=1e-3, bits=16, y_range=(0.3, 0.4)), {}, "does not contain the reference"),
+    ("1e-3", {}, "sampled='1e-3'"),
+    (ej.SampledLoop(Ts=1e-3), {"order": "pilot"}, "pilot"),
+])
+def test_sweep_refuses_a_bad_sampled_loop_before_computing(plant, loop, kw, named):
+    with pytest.raises(ValueError, match=named.replace("(", r"\(").replace(")", r"\)")):
+        sweep(plant, ej.PID(), {"Kp": np.array([300.0, 500.0])}, t1=T1, progress=False, sampled=loop, **kw)
+
+
+@pytest.mark.slow
+def test_cli_sweep_on_the_sampled_loop_writes_how_it_was_run(tmp_path, capsys):
+    from ehsjax._app._cli import main
+
+    out = tmp_path / "r.npz"
+    argv = ["sweep", "--controller", "pid", "--param", "Kp=300:500:2", "--t1", "0.2", "--sample-period", "1e-3",
+            "--delay", "1", "--bits", "16", "--out", str(out), "--yes", "--quiet"]
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    assert "digital sampled loop at Ts = 0.001 s" in text and "16-bit" in text
+    r = ej.load(str(out))
+    assert r.meta["sampled_loop"]["delay_samples"] == 1 and r.result.tolist() == [0, 0]
