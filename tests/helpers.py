@@ -2,8 +2,9 @@
 flow, a chain-plant controller, the tracking-error dynamics of the proofs, the tuning
 cost, a file written for the CLI, the check that the CLI refuses an input (exit code 2,
 a message naming the value), a strict JSON reader, the horizon and spec of the scenario,
-falsification, robust-tuning and plant-box tests, and the digital step run over a
-recorded sequence."""
+falsification, robust-tuning and plant-box tests, the horizon of the result tests, the
+sampled loop of the batch tests, and the digital step run over a recorded sequence.
+The fixtures built from these are in conftest.py."""
 
 import json
 import math
