@@ -95,6 +95,11 @@ def write_file(tmp_path, name, text) -> str:
     return str(p)
 
 
+def listing(tmp_path) -> list[str]:
+    """Every file and folder under `tmp_path`, relative to it, sorted."""
+    return sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
+
+
 def refused(capsys, argv, *words) -> str:
     """Run the CLI on `argv`: it must exit with code 2 and name every one of `words` on
     stderr. Returns stderr."""

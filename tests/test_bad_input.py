@@ -8,17 +8,13 @@ from __future__ import annotations
 import json
 import math
 import os
-import signal
-import stat
 
-import numpy as np
 import pytest
-from helpers import refused, write_file
+from helpers import listing, refused, write_file
 
 import ehsjax as ej
 from ehsjax._app import _io
 from ehsjax._app._cli import _montecarlo, _reproduce, _simulate, _sweep, _tune, main
-from ehsjax._app._io import atomic_write, check_output_folder, check_output_path, json_ready, write_json
 from ehsjax._batch._params import grid, parse_range, random_samples
 from ehsjax._batch._tune import tune
 from ehsjax._core._reference import SineSumReference, check_reference
@@ -45,10 +41,6 @@ def tripwires(monkeypatch):
     monkeypatch.setattr(_reproduce, "run_reproduce", trip)
 
 
-def _listing(tmp_path):
-    return sorted(str(p.relative_to(tmp_path)) for p in tmp_path.rglob("*"))
-
-
 # ---- output paths: checked first ---------------------------------------------------------
 def _out_cases(tmp_path, ext):
     (tmp_path / f"adir{ext}").mkdir()
@@ -69,9 +61,9 @@ def _out_cases(tmp_path, ext):
 ])
 def test_bad_out_paths_refused_before_computing(tmp_path, capsys, command, extra):
     for out, word in _out_cases(tmp_path, ".npz"):
-        before = _listing(tmp_path)
+        before = listing(tmp_path)
         refused(capsys, [command, *extra, "--out", out], "--out", word)
-        assert _listing(tmp_path) == before
+        assert listing(tmp_path) == before
 
 
 def test_tune_out_and_plot_paths(tmp_path, capsys):
@@ -106,7 +98,7 @@ def test_side_outputs_checked_before_the_npz_is_written(tmp_path, capsys, comman
     out = tmp_path / "o.npz"
     args = [a.format(missing=tmp_path / "missing", tmp=tmp_path) for a in args]
     refused(capsys, [command, *args, "--t1", "0.2", "--out", str(out)], flag)
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
 
 
 # ---- reproduce: --out is a folder, created only after validation --------------------------
@@ -115,7 +107,7 @@ def test_reproduce_out_folder(tmp_path, capsys):
     refused(capsys, ["reproduce", "--out", str(tmp_path / "afile")], "afile", "existing file")
     refused(capsys, ["reproduce", "--out", str(tmp_path / "a" / "b")], "does not exist")
     refused(capsys, ["reproduce", "--out", str(tmp_path / "afile" / "b")], "is a file")
-    assert _listing(tmp_path) == ["afile"]
+    assert listing(tmp_path) == ["afile"]
 
 
 @pytest.mark.parametrize("flag, content, words", [
@@ -152,7 +144,7 @@ def test_run_reproduce_validates_before_creating_the_folder(tmp_path):
         run_reproduce(out, t1=0.1, reference=SineSumReference(0.6, [0.1], [1.0]))
     with pytest.raises(ValueError, match="does not exist"):
         run_reproduce(tmp_path / "a" / "b", t1=0.1)
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
 
 
 # ---- sizes: memory and time before anything is allocated ---------------------------------
@@ -167,7 +159,7 @@ def test_absurd_horizon_refused_with_the_memory_it_needs(tmp_path, capsys, argv)
     argv = [a.format(tmp=tmp_path) for a in argv]
     err = refused(capsys, argv, "--t1", "1e+09", "TiB", "2 GiB")
     assert "shorten --t1" in err
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
 
 
 def test_one_huge_sweep_axis_refused_before_allocating(tmp_path, capsys):
@@ -181,7 +173,7 @@ def test_one_huge_sweep_axis_refused_before_allocating(tmp_path, capsys):
         grid({"a": (1.0, 2.0, 10**5), "b": (1.0, 2.0, 10**5), "c": (1.0, 2.0, 10**5)})
     with pytest.raises(ValueError, match="seed"):
         random_samples({"a": (1.0, 2.0)}, 3, seed=-1)
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
 
 
 def test_long_batched_runs_need_yes_and_say_how_long(tmp_path, capsys):
@@ -196,7 +188,7 @@ def test_long_batched_runs_need_yes_and_say_how_long(tmp_path, capsys):
     with pytest.raises(Computed):
         main(["sweep", "--controller", "pid", "--param", "Kp=400:600:1000", "--yes", "--out", out])
     assert "expected time about" in capsys.readouterr().out
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
 
 
 def test_small_runs_print_the_expected_time(tmp_path, capsys):
@@ -259,7 +251,7 @@ def test_tune_library_refuses_bad_numbers():
 def test_batch_bad_numbers_and_names(tmp_path, capsys, command, extra, words):
     out = tmp_path / "o.npz"
     refused(capsys, [command, "--controller", "pid", "--t1", "0.2", *extra, "--out", str(out)], *words)
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
 
 
 def test_sweep_gain_out_of_range_names_the_gain(tmp_path, capsys):
@@ -359,78 +351,14 @@ def test_reference_bounds_and_check():
         check_reference(SineSumReference(0.25, [0.01], [60.0]), (0.0, 0.5))
 
 
-# ---- writing: permissions, strict JSON, signals ---------------------------------------------
-def test_atomic_write_uses_the_umask_and_leaves_no_temp(tmp_path):
-    old = os.umask(0o027)
-    try:
-        atomic_write(tmp_path / "a.npz", lambda tmp: np.savez(open(tmp, "wb"), x=np.ones(3)), ".npz")
-    finally:
-        os.umask(old)
-    assert stat.S_IMODE((tmp_path / "a.npz").stat().st_mode) == 0o640
-    assert _listing(tmp_path) == ["a.npz"]
-
-    def boom(tmp):
-        open(tmp, "w").write("half")
-        raise RuntimeError("disk full")
-
-    with pytest.raises(RuntimeError):
-        atomic_write(tmp_path / "b.json", boom, ".json")
-    assert _listing(tmp_path) == ["a.npz"]
-
-
-def test_sigterm_during_a_write_removes_the_temp_file(tmp_path):
-    before = signal.getsignal(signal.SIGTERM)
-
-    def killed(tmp):
-        open(tmp, "w").write("half")
-        os.kill(os.getpid(), signal.SIGTERM)
-        for _ in range(1000):  # the handler runs between bytecodes
-            sum(range(100))
-        raise AssertionError("SIGTERM was not delivered")
-
-    with pytest.raises(SystemExit) as e:
-        atomic_write(tmp_path / "s.npz", killed, ".npz")
-    assert e.value.code == 128 + signal.SIGTERM
-    assert _listing(tmp_path) == []
-    assert signal.getsignal(signal.SIGTERM) == before
-
-
-def test_write_json_is_strict(tmp_path):
-    doc = {"a": math.nan, "b": [1.0, math.inf, np.float64(-np.inf)], "c": {"d": np.array([1.0, np.nan])},
-           "e": np.int64(3), "f": np.bool_(True), "g": np.float32(0.5), "notes": ["earlier"]}
-    write_json(tmp_path / "x.json", doc)
-    text = (tmp_path / "x.json").read_text()
-    assert "NaN" not in text and "Infinity" not in text
-    d = json.loads(text)
-    assert d["a"] is None and d["b"] == [1.0, None, None] and d["c"]["d"] == [1.0, None]
-    assert d["e"] == 3 and d["f"] is True and d["g"] == 0.5
-    assert d["notes"][0] == "earlier" and "4 non-finite" in d["notes"][1]
-    for key in ("a", "b[1]", "b[2]", "c.d[1]"):
-        assert key in d["notes"][1]
-    clean, bad = json_ready([math.nan])
-    assert clean == [None] and bad == ["[0]"]
-
-
-def test_check_output_helpers(tmp_path):
-    (tmp_path / "f").write_text("x")
-    assert check_output_path(tmp_path / "a.npz", ".npz") == tmp_path / "a.npz"
-    assert check_output_folder(tmp_path / "new") == tmp_path / "new"
-    assert not (tmp_path / "new").exists()
-    with pytest.raises(ValueError, match="existing file"):
-        check_output_folder(tmp_path / "f")
-    with pytest.raises(ValueError, match="is a file"):
-        check_output_path(tmp_path / "f" / "a.npz", ".npz")
-    with pytest.raises(ValueError, match="does not exist"):
-        _io.atomic_write(tmp_path / "no" / "a.json", lambda t: None, ".json")
-
-
+# ---- writing: permissions (the writer itself is tested in tests/test_io.py) -----------------
 def test_unwritable_folder_refused_even_as_root(tmp_path, capsys, monkeypatch):
     monkeypatch.setattr(_io.os, "access", lambda path, mode: False)
     refused(capsys, ["simulate", "--controller", "pid", "--out", str(tmp_path / "x.npz")], "not writable")
     refused(capsys, ["reproduce", "--out", str(tmp_path / "rep")], "not writable")
     refused(capsys, ["sweep", "--controller", "pid", "--param", "Kp=1:2:2", "--out", str(tmp_path / "s.npz")],
              "not writable")
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
 
 
 # ---- a tuning run that produces non-finite gains stops, says so, exits non-zero --------------
@@ -449,4 +377,4 @@ def test_tune_stops_on_non_finite_gains(tmp_path, capsys, monkeypatch):
                  "--no-evaluate", "--out", str(out)])
     err = capsys.readouterr().err
     assert code == 1 and "non-finite" in err and "--lr" in err
-    assert _listing(tmp_path) == []
+    assert listing(tmp_path) == []
