@@ -16,9 +16,44 @@ REP_OLD = "docs/reproduce_metrics_paper_t6_before_stall_check.json"  # the same 
 TUNED = "docs/tuned_proposed_revised.json"
 NB01 = "notebooks/01_reproduce_paper.ipynb"
 INNER = "docs/inner_steps.json"
+CLC = "docs/closed_loop_cost.json"
 
 # (document, quoted text, kept file, key, formatting of the file's value -> the quoted number)
 QUOTES = [
+    ("docs/benchmarks.md", "(ratios 0.674 and 0.572)", CLC,
+     "table.0.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "(ratios 0.674 and 0.572)", CLC,
+     "table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "ehsjax is 41x (1 s) and 30x (2 s)", CLC, "table.0.ratios.scipy_over_batched_per_config_cpu",
+     lambda v: f"{v:.0f}"),
+    ("docs/benchmarks.md", "ehsjax is 41x (1 s) and 30x (2 s)", CLC, "table.1.ratios.scipy_over_batched_per_config_cpu",
+     lambda v: f"{v:.0f}"),
+    ("docs/benchmarks.md", "compiled peer's over 1 s and 1.42x over 2 s", CLC,
+     "table.1.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "0.799x the\n  compiled peer's", CLC,
+     "table.0.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core",
+     lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "LSODA at 1e-7 needs 208 839", CLC,
+     "table.1.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m "
+     "(one configuration).nfev", lambda v: f"{v:,}".replace(",", " ")),
+    ("docs/benchmarks.md", "evaluations over 2 s against 35 395 over 1 s", CLC,
+     "table.0.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m "
+     "(one configuration).nfev", lambda v: f"{v:,}".replace(",", " ")),
+    ("docs/benchmarks.md", "passes at rtol 1e-6 (1.9e-9 m; 3 932", CLC,
+     "table.0.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, "
+     "per configuration).steps_per_config_median", lambda v: f"{v:,.0f}".replace(",", " ")),
+    ("docs/benchmarks.md", "instead of 7 473.5 at the default", CLC,
+     "table.0.rows.ehsjax sweep (64 configurations, per configuration).steps_per_config_median",
+     lambda v: f"{v:,.1f}".replace(",", " ")),
+    ("docs/benchmarks.md", "start on 1 s, 3.0x the peer's 0.697 s", CLC,
+     "table.0.rows.compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves).cpu_s",
+     lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "reverse gradient costs 2.09 s per", CLC,
+     "table.0.rows.ehsjax gradient in 7 gains, reverse mode, 4 starts vmapped (per start).cpu_s",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "This run started at a load average of 1.9", CLC,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "| `diffrax.Dopri8` + `PIDController` | 44.7 | 22.6 |", INNER,
      "one_configuration.diffrax Dopri8 + PIDController.cpu_us_per_config_step", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "| `diffrax.Dopri8` + `PIDController` | 44.7 | 22.6 |", INNER,
