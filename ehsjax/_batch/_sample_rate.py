@@ -32,6 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from .._core._validate import check_integer
 from .._loop._continuous import simulate
 from .._loop._discrete import METHODS, check_delay, discretize
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon
@@ -116,8 +117,7 @@ def _check_search(plant, controller, reference, t1, grid, methods, delays, quant
     qs = [check_sensor(plant, reference, t1, "uniform", b, y_range if b is not None else None) for b in quantisations]
     if not (isinstance(factor, int | float) and factor >= 1):
         raise ValueError(f"spec factor must be a number >= 1; got factor={factor!r}")
-    if isinstance(bisect, bool) or not isinstance(bisect, int) or bisect < 0:
-        raise ValueError(f"bisect must be an integer >= 0; got bisect={bisect!r}")
+    check_integer("bisect", bisect, minimum=0, arg="bisect")
     return grid, methods, delays, qs
 
 

@@ -16,6 +16,7 @@ from .._certificate import margins_of
 from .._core._metrics import METRIC_NAMES, compute_metrics
 from .._core._result import Result
 from .._core._results import RESULT_CODES
+from .._core._validate import check_integer
 from .._loop._continuous import rollout
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
 from .._loop._sampled import interval_budget
@@ -100,8 +101,7 @@ def _columns(plant, controller, params):
 
 
 def _chunking(n, chunk_size, n_dev, n_metric):
-    if isinstance(chunk_size, bool) or not isinstance(chunk_size, int) or chunk_size <= 0:
-        raise ValueError(f"chunk_size must be a positive integer; got {chunk_size!r}")
+    check_integer("chunk_size", chunk_size, minimum=1)
     chunk = int(math.ceil(min(chunk_size, n) / n_dev) * n_dev)
     chunk_bytes = chunk * n_metric * 16 * 4
     if chunk_bytes > MAX_CHUNK_BYTES:

@@ -44,35 +44,40 @@ def is_integer(v) -> bool:
     return not isinstance(v, bool | np.bool_) and isinstance(v, int | np.integer)
 
 
-def check_integer(name: str, v, *, minimum: int = 0) -> int:
-    """`v` as an int, refusing bools, floats and values below `minimum`, naming `name`."""
-    if not is_integer(v):
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {v!r}")
-    if v < minimum:
-        raise ValueError(f"{name} must be an integer >= {minimum}; got {v!r}")
+def _got(v, arg: str | None) -> str:
+    return f"got {arg}={v!r}" if arg else f"got {v!r}"
+
+
+def check_integer(name: str, v, *, minimum: int = 0, maximum: int | None = None, arg: str | None = None) -> int:
+    """`v` as an int in `[minimum, maximum]`, refusing bools and floats, naming `name`
+    (and the argument `arg` with the value given: "got bits=40")."""
+    want = f"an integer >= {minimum}" if maximum is None else f"an integer in {minimum}..{maximum}"
+    if not is_integer(v) or v < minimum or (maximum is not None and v > maximum):
+        raise ValueError(f"{name} must be {want}; {_got(v, arg)}")
     return int(v)
 
 
 def check_real(name: str, v, *, lo: float | None = None, hi: float | None = None, lo_open: bool = False,
-               hi_open: bool = False, finite: bool = True) -> float:
+               hi_open: bool = False, finite: bool = True, arg: str | None = None) -> float:
     """`v` as a finite float inside `[lo, hi]` (ends open where asked), naming `name`.
 
     A number is a real scalar (Python, numpy or a concrete 0-d array), never a bool or a
     string. `finite=False` lets inf and nan through (for values where inf is allowed, or
-    whose caller reports non-finite values itself, e.g. with `check_finite`)."""
+    whose caller reports non-finite values itself, e.g. with `check_finite`). `arg` names
+    the argument with the value given ("got Ts=0")."""
     a = None if isinstance(v, bool | str) else concrete(v)
     if a is None or a.ndim != 0 or a.dtype.kind not in "iuf":
-        raise ValueError(f"{name} must be a number; got {v!r}")
+        raise ValueError(f"{name} must be a number; {_got(v, arg)}")
     x = float(a)
     left = "" if lo is None else (f"> {lo:g}" if lo_open else f">= {lo:g}")
     right = "" if hi is None else (f"< {hi:g}" if hi_open else f"<= {hi:g}")
     want = " and ".join(w for w in (left, right) if w) or "finite"
     if finite and not np.isfinite(x):
-        raise ValueError(f"{name} must be a finite number{' ' + want if want != 'finite' else ''}; got {v!r}")
+        raise ValueError(f"{name} must be a finite number{' ' + want if want != 'finite' else ''}; {_got(v, arg)}")
     if lo is not None and (x <= lo if lo_open else x < lo):
-        raise ValueError(f"{name} must be {want}; got {v!r}")
+        raise ValueError(f"{name} must be {want}; {_got(v, arg)}")
     if hi is not None and (x >= hi if hi_open else x > hi):
-        raise ValueError(f"{name} must be {want}; got {v!r}")
+        raise ValueError(f"{name} must be {want}; {_got(v, arg)}")
     return x
 
 

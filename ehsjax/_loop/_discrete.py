@@ -58,18 +58,14 @@ import jax.numpy as jnp
 import numpy as np
 from jax.flatten_util import ravel_pytree
 
+from .._core._validate import check_integer, check_real
 from .._plant._base import plant_reference
 
 METHODS = ("euler", "zoh")
 
 
 def check_period(Ts) -> float:
-    if isinstance(Ts, bool) or not isinstance(Ts, int | float | np.floating | np.integer):
-        raise ValueError(f"sample period Ts must be a number of seconds; got Ts={Ts!r}")
-    Ts = float(Ts)
-    if not math.isfinite(Ts) or Ts <= 0:
-        raise ValueError(f"sample period Ts must be finite and > 0 s; got Ts={Ts!r}")
-    return Ts
+    return check_real("sample period Ts [s]", Ts, lo=0.0, lo_open=True, arg="Ts")
 
 
 def check_method(method) -> str:
@@ -79,18 +75,14 @@ def check_method(method) -> str:
 
 
 def check_delay(delay) -> int:
-    if isinstance(delay, bool) or not isinstance(delay, int | np.integer) or int(delay) not in (0, 1):
-        raise ValueError(f"computation delay must be 0 or 1 sample; got delay={delay!r}")
-    return int(delay)
+    return check_integer("computation delay [samples]", delay, minimum=0, maximum=1, arg="delay")
 
 
 def check_u_limit(u_limit):
     if u_limit is None:
         return None
-    if isinstance(u_limit, bool) or not isinstance(u_limit, int | float | np.floating | np.integer):
-        raise ValueError(f"input limit u_limit must be a number > 0 or None; got u_limit={u_limit!r}")
-    v = float(u_limit)
-    if not (v > 0) or math.isnan(v):
+    v = check_real("input limit u_limit (inf: none)", u_limit, lo=0.0, lo_open=True, finite=False, arg="u_limit")
+    if math.isnan(v):
         raise ValueError(f"input limit u_limit must be > 0 (inf: none); got u_limit={u_limit!r}")
     return v
 

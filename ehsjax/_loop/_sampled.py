@@ -87,6 +87,7 @@ from jax.flatten_util import ravel_pytree
 from .._core._metrics import compute_metrics
 from .._core._result import Result
 from .._core._results import result_code, tree_finite
+from .._core._validate import check_integer, check_real
 from .._plant._base import plant_reference, plant_units
 from ._options import DEFAULT_OPTIONS, Options, Solver, check_horizon
 from ._state import check_loop, packing
@@ -96,18 +97,10 @@ MAX_SAMPLES = 10_000_000
 
 def check_sampling(t1: float, Ts, noise) -> tuple[float, float]:
     """Validate `Ts` (`0 < Ts <= t1`) and `noise` (`>= 0`); errors name the value."""
-    if isinstance(Ts, bool) or not isinstance(Ts, int | float | np.floating | np.integer):
-        raise ValueError(f"sampling period Ts must be a number of seconds; got Ts={Ts!r}")
-    Ts = float(Ts)
-    if not math.isfinite(Ts) or Ts <= 0:
-        raise ValueError(f"sampling period Ts must be finite and > 0 s; got Ts={Ts!r}")
+    Ts = check_real("sampling period Ts [s]", Ts, lo=0.0, lo_open=True, arg="Ts")
     if Ts > t1:
         raise ValueError(f"sampling period Ts={Ts!r} s must be <= the horizon t1={t1!r} s")
-    if isinstance(noise, bool) or not isinstance(noise, int | float | np.floating | np.integer):
-        raise ValueError(f"measurement noise bound must be a number (m); got noise={noise!r}")
-    noise = float(noise)
-    if not math.isfinite(noise) or noise < 0:
-        raise ValueError(f"measurement noise bound must be finite and >= 0; got noise={noise!r}")
+    noise = check_real("measurement noise bound [m]", noise, lo=0.0, arg="noise")
     n = n_samples(t1, Ts)
     if n > MAX_SAMPLES:
         raise ValueError(f"t1/Ts = {t1!r}/{Ts!r} gives {n} samples, more than the limit {MAX_SAMPLES}")
@@ -178,8 +171,7 @@ def check_sensor(plant, reference, t1, noise_model, bits, y_range):
         if y_range is not None:
             raise ValueError(f"a quantisation range y_range={y_range!r} needs bits")
         return None, None
-    if isinstance(bits, bool) or not isinstance(bits, int | np.integer) or not (1 <= int(bits) <= 32):
-        raise ValueError(f"quantisation bits must be an integer in 1..32; got bits={bits!r}")
+    check_integer("quantisation bits", bits, minimum=1, maximum=32, arg="bits")
     if y_range is None:
         y_range = plant.output_range()
         if y_range is None:
@@ -482,9 +474,7 @@ def _check_update(controller_update):
 
 
 def _check_seed(seed):
-    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or not (0 <= seed < 2**32):
-        raise ValueError(f"seed must be an integer in [0, 2**32); got seed={seed!r}")
-    return int(seed)
+    return check_integer("seed", seed, minimum=0, maximum=2**32 - 1, arg="seed")
 
 
 def check_digital_options(plant, reference, t1, controller_update, delay, noise_model, bits, y_range, u_limit):

@@ -18,6 +18,7 @@ import math
 
 import jax.numpy as jnp
 
+from .._core._validate import check_integer
 from ._discrete import DigitalController, check_delay, check_method, check_u_limit, discretize, zoh_gamma
 from ._sampled import (
     NOISE_MODELS,
@@ -69,8 +70,7 @@ class SampledLoop:
             raise ValueError(f"noise_model must be one of {NOISE_MODELS}; got noise_model={self.noise_model!r}")
         bits, y_range = check_sensor(plant, reference, t1, self.noise_model, self.bits, self.y_range)
         seed = self.seed
-        if isinstance(seed, bool) or not isinstance(seed, int) or not (0 <= seed < 2**32):
-            raise ValueError(f"seed must be an integer in [0, 2**32); got seed={seed!r}")
+        check_integer("seed", seed, minimum=0, maximum=2**32 - 1, arg="seed")
         # the digital controller once, concretely: refuses a controller it cannot discretise
         discretize(controller, plant, reference, Ts, method=method, delay=delay, u_limit=u_limit)
         return SampledLoop(Ts, method, delay, bits, y_range, noise, self.noise_model, seed, u_limit)
