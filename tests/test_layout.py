@@ -147,8 +147,8 @@ def test_no_hasattr_probes_of_models():
     assert not bad, "hasattr probes: " + ", ".join(bad)
 
 
-# Every function of the package is short: about 60 lines, docstring included (a
-# function may run 10 lines over). No allow-list: a longer job is written as named steps.
+# Every function of the package is at most 60 lines, docstring included. No allow-list:
+# a longer job is written as named steps.
 @pytest.mark.parametrize("limit", [60])
 def test_functions_are_short(limit):
     long = []
@@ -156,7 +156,7 @@ def test_functions_are_short(limit):
         for node in ast.walk(ast.parse(path.read_text())):
             if isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef):
                 n = node.end_lineno - node.lineno + 1
-                if n > limit + 10:  # "about 60 lines"
+                if n > limit:
                     long.append(f"{module}.{node.name}: {n} lines")
     assert not long, "\n".join(long)
 

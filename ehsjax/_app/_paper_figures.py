@@ -46,25 +46,8 @@ def fig_tracking(sims: dict, preset: str):
     handles.append(Line2D([], [], color="k", ls="--", lw=1.1, label="reference $x_{1d}$"))
     stopped = False
     for name, s in sims.items():
-        c = col[name]
-        ok = valid(s)
-        em = np.abs(s.error_metric)
-        okm = np.isfinite(em)
-        for a, zoom in ((a1, False), (z1, True)):
-            sel = ok & (s.t <= ZOOM_S) if zoom else ok
-            a.plot(s.t[sel], s.x[sel, 0], color=c, lw=1.1)
-        for a, zoom in ((a2, False), (z2, True)):
-            sel = okm & (s.t_metric <= ZOOM_S) if zoom else okm
-            a.plot(s.t_metric[sel], em[sel], color=c, lw=0.8)
-        j, jm = last_finite(ok, s.result), last_finite(okm, s.result)
-        if j is not None:
-            stopped = True
-            for a in (a1, z1):
-                a.plot(s.t[j], s.x[j, 0], color=c, **STOP_MARKER)
-        if jm is not None:
-            for a in (a2, z2):
-                a.plot(s.t_metric[jm], em[jm], color=c, **STOP_MARKER)
-        handles.append(Line2D([], [], color=c, lw=1.6, label=stopped_label(name, s)))
+        stopped |= _tracking_run(s, col[name], (a1, z1), (a2, z2))
+        handles.append(Line2D([], [], color=col[name], lw=1.6, label=stopped_label(name, s)))
     for name, lvl in PAPER_LEVELS.items():
         if name in sims:
             a2.axhline(lvl, color=col[name], ls=":", lw=1.4)
@@ -93,6 +76,28 @@ def fig_tracking(sims: dict, preset: str):
     legend_right(fig, handles)
     return fig
 
+
+
+def _tracking_run(s, c, position_axes, error_axes) -> bool:
+    """One run's position and |error| on the whole-run and zoomed axes, with a stop
+    marker where it ended early; whether it did."""
+    ok = valid(s)
+    em = np.abs(s.error_metric)
+    okm = np.isfinite(em)
+    for a, zoom in zip(position_axes, (False, True), strict=True):
+        sel = ok & (s.t <= ZOOM_S) if zoom else ok
+        a.plot(s.t[sel], s.x[sel, 0], color=c, lw=1.1)
+    for a, zoom in zip(error_axes, (False, True), strict=True):
+        sel = okm & (s.t_metric <= ZOOM_S) if zoom else okm
+        a.plot(s.t_metric[sel], em[sel], color=c, lw=0.8)
+    j, jm = last_finite(ok, s.result), last_finite(okm, s.result)
+    if j is not None:
+        for a in position_axes:
+            a.plot(s.t[j], s.x[j, 0], color=c, **STOP_MARKER)
+    if jm is not None:
+        for a in error_axes:
+            a.plot(s.t_metric[jm], em[jm], color=c, **STOP_MARKER)
+    return j is not None
 
 def _state_fig(sims, preset, idx, ylabel, title):
     """A state of (1) (actual solid, NDSO estimate dashed) over the whole run (y-range of

@@ -389,10 +389,9 @@ def certify(
     2. `margins` at `Q = I` (conditions (72), `A` of (25) with `g_bar = plant.g_bounds()`).
     3. With `optimise_Q`, the best `Q` (`best_observer_q`); the `observer` condition
        entry uses the best margin found ((72) asks for some `Q`).
-    4. `sigma_cancels`: checks numerically that the observer margin at
-       `(l_coeff, sigma, Q)` equals the one at `(l_coeff t/sigma, t, Q t/sigma)`
-       (`t = 2 sigma`, at `Q = I` and at the best `Q`) and at the best `Q` after
-       re-optimising; see the docstring of `ehsjax._certificate` for what this means.
+    4. `sigma_cancels`: the observer margin at `(l_coeff, sigma, Q)` equals the one at
+       `(l_coeff t/sigma, t, Q t/sigma)`, `t = 2 sigma` (at `Q = I`, the best `Q`, and
+       the best `Q` re-optimised); see the docstring of `ehsjax._certificate`.
     5. `Gamma1, Gamma2, C` of (69), `T_c` (70) with `t0 = 0`, the bound (71). The
        unknown bounds `phi_bar` (n), `theta_star` (n), `varpi` (n-1, for
        `varpi_2..varpi_n`) come from `bounds`; missing ones are assumed placeholders,
@@ -402,8 +401,7 @@ def certify(
 
     Steps with no unknown part (`omega_k = gamma_k = lambda_k = 0` and no network)
     have their `omega`/`lambda` entries marked `applicable: false` and excluded from
-    `all_hold` (docstring of `ehsjax._certificate`). `all_hold` = Hurwitz and every applicable entry
-    holds.
+    `all_hold` (Hurwitz and every applicable entry holding; see `ehsjax._certificate`).
     """
     inp, assumptions = _read_inputs(controller, plant, lambda0, W0)
     m = checked_margins(*inp.args, known=jnp.asarray(inp.known))

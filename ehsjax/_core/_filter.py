@@ -91,13 +91,20 @@ def command_filtered_backstepping(
         else:
             u = numer / g_last(numer)
     alpha_a = jnp.stack(alpha)
-    chi_dot_a = jnp.stack(chi_dot)
+    zeta_dot = _compensation_rates(kappa, g, chi, alpha_a, zeta)
+    return BacksteppingOut(u, alpha_a, jnp.stack(chi_dot), zeta_dot, jnp.stack(s), jnp.stack(z))
+
+
+def _compensation_rates(kappa, g, chi, alpha, zeta):
+    """`zeta_dot` of the compensation errors: `-kappa_k zeta_k + g_k (chi_k - alpha_k)
+    + g_k zeta_{k+1} - g_{k-1} zeta_{k-1}` (terms past the ends absent)."""
+    n = zeta.shape[0]
     zeta_dot = []
     for i in range(n):
         zd = -kappa[i] * zeta[i]
         if i < n - 1:
-            zd = zd + g[i] * (chi[i] - alpha_a[i]) + g[i] * zeta[i + 1]
+            zd = zd + g[i] * (chi[i] - alpha[i]) + g[i] * zeta[i + 1]
         if i > 0:
             zd = zd - g[i - 1] * zeta[i - 1]
         zeta_dot.append(zd)
-    return BacksteppingOut(u, alpha_a, chi_dot_a, jnp.stack(zeta_dot), jnp.stack(s), jnp.stack(z))
+    return jnp.stack(zeta_dot)

@@ -132,22 +132,8 @@ def step_metrics(ts, e, u, code, *, rise=RISE, settling=SETTLING):
     e0 = e_[0]
     has_step = jnp.abs(e0) > 0
     e0_safe = jnp.where(has_step, e0, 1.0)
-    s = 1.0 - e_ / e0_safe
+    overshoot, rise_time, settling_time = _step_shape(ts, e_, e0_safe, has_step, lo, hi, band)
     inf = jnp.inf
-    n = ts.shape[0]
-    idx = jnp.arange(n)
-
-    def first_time(mask):
-        i = jnp.min(jnp.where(mask, idx, n))
-        return jnp.where(i < n, ts[jnp.minimum(i, n - 1)], inf)
-
-    t_lo, t_hi = first_time(s >= lo), first_time(s >= hi)
-    rise_time = jnp.where(has_step & jnp.isfinite(t_hi), t_hi - t_lo, inf)
-    outside = jnp.abs(e_) >= band * jnp.abs(e0_safe)
-    last_out = jnp.max(jnp.where(outside, idx, -1))
-    settled = last_out + 1
-    settling_time = jnp.where(has_step & (settled < n), ts[jnp.minimum(settled, n - 1)], inf)
-    overshoot = jnp.where(has_step, 100.0 * jnp.maximum(jnp.max(s) - 1.0, 0.0), inf)
     dt = jnp.diff(ts)
 
     def integral(f):
@@ -165,6 +151,26 @@ def step_metrics(ts, e, u, code, *, rise=RISE, settling=SETTLING):
         "total_variation_u": jnp.sum(jnp.abs(jnp.diff(u_))),
     }
     return {k: jnp.where(ok, v, inf) for k, v in out.items()}
+
+
+def _step_shape(ts, e, e0, has_step, lo, hi, band):
+    """`(overshoot [%], rise time, settling time)` of `s = 1 - e/e0` on `ts` (`inf`
+    where there is no step or a threshold is never reached)."""
+    inf = jnp.inf
+    s = 1.0 - e / e0
+    n = ts.shape[0]
+    idx = jnp.arange(n)
+
+    def first_time(mask):
+        i = jnp.min(jnp.where(mask, idx, n))
+        return jnp.where(i < n, ts[jnp.minimum(i, n - 1)], inf)
+
+    t_lo, t_hi = first_time(s >= lo), first_time(s >= hi)
+    rise_time = jnp.where(has_step & jnp.isfinite(t_hi), t_hi - t_lo, inf)
+    settled = jnp.max(jnp.where(jnp.abs(e) >= band * jnp.abs(e0), idx, -1)) + 1
+    settling_time = jnp.where(has_step & (settled < n), ts[jnp.minimum(settled, n - 1)], inf)
+    overshoot = jnp.where(has_step, 100.0 * jnp.maximum(jnp.max(s) - 1.0, 0.0), inf)
+    return overshoot, rise_time, settling_time
 
 
 def step_info(result, *, rise=RISE, settling=SETTLING) -> dict:

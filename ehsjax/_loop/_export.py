@@ -38,6 +38,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from .._core._json import json_text
 from ._cgen import c_source
 
 FORMAT = "ehsjax-digital-controller/1"
@@ -85,17 +86,29 @@ def export_controller(digital, path, *, prefix: str = "ehsjax_ctrl") -> dict:
     if not isinstance(prefix, str) or not prefix.isidentifier():
         raise ValueError(f"C prefix must be a C identifier; got prefix={prefix!r}")
     c0 = np.asarray(digital.ravel_state(digital.init()), np.float64)
-    ny = digital.n_inputs
-    y_shape = () if digital.output_only else (ny,)
+    y_shape = () if digital.output_only else (digital.n_inputs,)
+    header, source = c_source(digital, prefix)
+    files = {"step.stablehlo": _stablehlo(digital, c0, y_shape), f"{prefix}.h": header.encode(),
+             f"{prefix}.c": source.encode()}
+    manifest = _manifest(digital, prefix, c0, y_shape, files)
+    files["manifest.json"] = (json_text(manifest) + "\n").encode()
+    _write_folder(dest, files)
+    return manifest
+
+
+def _stablehlo(digital, c0, y_shape) -> bytes:
+    """`jax.export`'s serialized StableHLO of the step `(c, y, k) -> (u, c_next)`."""
     specs = (jax.ShapeDtypeStruct(c0.shape, jnp.float64), jax.ShapeDtypeStruct(y_shape, jnp.float64),
              jax.ShapeDtypeStruct((), jnp.int64))
     exp = jax.export.export(jax.jit(lambda c, y, k: digital.flat_step(c, y, k)))(*specs)
-    blob = bytes(exp.serialize())
-    header, source = c_source(digital, prefix)
-    plant = digital.plant
+    return bytes(exp.serialize())
+
+
+def _manifest(digital, prefix: str, c0, y_shape, files: dict) -> dict:
+    """What the artefact holds: inputs, outputs and units, Ts, the design, the C API, hashes."""
+    plant, up = digital.plant, prefix.upper()
     y_unit = plant.output_unit() if digital.output_only else list(plant.state_units())
-    files = {"step.stablehlo": blob, f"{prefix}.h": header.encode(), f"{prefix}.c": source.encode()}
-    manifest = {
+    return {
         "format": FORMAT, "ehsjax_version": _version(), "jax_version": jax.__version__,
         "Ts_s": float(digital.Ts),
         "inputs": [
@@ -113,13 +126,16 @@ def export_controller(digital, path, *, prefix: str = "ehsjax_ctrl") -> dict:
         "initial_state": [float(v) for v in c0],
         "design": digital.describe(),
         "c_api": {"header": f"{prefix}.h", "source": f"{prefix}.c",
-                  "init": f"void {prefix}_init(double c[{prefix.upper()}_NX])",
-                  "step": f"double {prefix}_step(double c[{prefix.upper()}_NX], const double y[{prefix.upper()}_NY], "
-                          "int64_t k)",
+                  "init": f"void {prefix}_init(double c[{up}_NX])",
+                  "step": f"double {prefix}_step(double c[{up}_NX], const double y[{up}_NY], int64_t k)",
                   "compile": f"cc -std=c99 -O2 your_main.c {prefix}.c -lm"},
         "sha256": {name: _sha(data) for name, data in files.items()},
     }
-    files["manifest.json"] = (json.dumps(manifest, indent=2, allow_nan=False) + "\n").encode()
+
+
+def _write_folder(dest: Path, files: dict) -> None:
+    """All files into a temporary sibling folder, then one rename onto `dest` (an earlier
+    export there is replaced whole): never a half-written artefact."""
     parent = dest.resolve().parent
     tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".partial", dir=parent))
     try:
@@ -128,8 +144,7 @@ def export_controller(digital, path, *, prefix: str = "ehsjax_ctrl") -> dict:
                 f.write(data)
                 f.flush()
                 os.fsync(f.fileno())
-        mode = 0o777 & ~_umask()
-        os.chmod(tmp, mode)
+        os.chmod(tmp, 0o777 & ~_umask())
         old = None
         if dest.exists():
             old = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".old", dir=parent))
@@ -141,7 +156,6 @@ def export_controller(digital, path, *, prefix: str = "ehsjax_ctrl") -> dict:
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
-    return manifest
 
 
 def _umask() -> int:

@@ -48,9 +48,9 @@ def add_arguments(p):
     add_yes(p)
 
 
-def run(args) -> int:
-    # Everything is checked before anything is compiled: output paths, numbers, names,
-    # the sampled box (each parameter at both ends), memory, expected time.
+def _checked(args):
+    """Every value checked before anything is compiled: output paths, numbers, names, the
+    sampled box (each parameter at both ends); returns what `run` needs."""
     check_output_path(args.out, ".npz", "--out")
     if args.plot is not None:
         check_output_path(args.plot, ".png", "--plot")
@@ -82,6 +82,12 @@ def run(args) -> int:
             plant.replace(**{n: hi})
     except ValueError as e:
         raise CLIError(f"the +-{100 * spread:g}% box is not a valid plant: {e}") from None
+    return samples, spread, t1, names, plant, controller, ref, options, sampled
+
+
+def run(args) -> int:
+    # Everything is checked before anything is compiled (_checked), then memory and expected time.
+    samples, spread, t1, names, plant, controller, ref, options, sampled = _checked(args)
     check_memory(t1, options, batch=min(args.chunk_size, samples), fix="shorten --t1 or lower --chunk-size")
     check_run_time(args, args.controller, samples, t1, "montecarlo")
     print(f"ehsjax montecarlo: {controller.display_name()!r} on preset {args.preset!r}, {samples} plants, "
