@@ -189,10 +189,9 @@ def _pilot_order(plant, controller, reference, spec, values, t1, ts_metric, opti
 
 
 # Pilot horizon [s]. How well the steps of the first 0.1 s rank the members' full costs
-# is what benchmarks/sweep.py reports (Spearman's rho, `pilot_ranking`); the same two
-# sweeps (0.1 s and 2 s, chunks of 64) on the PID with 64 members at +-50 % gains (steps
-# 1499 to 35928 over 2 s) gave rho 0.98 on a shared 2-core CPU. What the pilot costs is
-# measured on docs/benchmarks.md ("A 256-configuration sweep").
+# is what benchmarks/sweep.py reports (Spearman's rho of pilot against full steps); the
+# lock-step waste with and without the pilot, and what the pilot costs, are on
+# docs/benchmarks.md ("A 256-configuration sweep").
 PILOT_T1 = 0.1
 
 
