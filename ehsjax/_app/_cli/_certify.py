@@ -4,24 +4,31 @@
 from __future__ import annotations
 
 import argparse
+from dataclasses import dataclass
 from pathlib import Path
 
 from ..._batch._falsify import falsify
-from ..._batch._scenario import (
-    SCENARIO_PARAMETERS,
-    check_scenario_inputs,
-    default_scenario_parameters,
-    scenario_certificate,
-)
+from ..._batch._scenario import check_scenario_inputs, scenario_certificate
 from ..._batch._spec import Spec
 from ..._certificate import certify
 from ..._core._validate import check_real
 from ..._loop._options import check_horizon
+from ..._plant import EHS
 from .._certificate_table import format_certificate
 from .._inputs import load_json_object
 from .._io import check_output_path, write_figure, write_json
 from .._progress import progress_bar
-from ._common import CLIError, add_common, add_solver, check_count, how, options_from, setup
+from ._common import (
+    CLIError,
+    CommonInputs,
+    LoopInputs,
+    add_common,
+    add_solver,
+    check_count,
+    common_request,
+    how,
+    loop_inputs,
+)
 from ._grammar import deprecated
 
 HELP = ("stability conditions (72), Gamma1, Gamma2, C (69), Tc (70), bound (71); "
@@ -61,7 +68,8 @@ def add_arguments(p):
     g.add_argument("--beta", type=float, default=None, help="1 - confidence, in (0, 1) (default 1e-3)")
     g.add_argument("--spread", type=float, default=None, help="relative half-width of the box (default 0.2 = +-20%%)")
     g.add_argument("--params", default=None,
-                   help=f"comma-separated plant parameters to draw (default {','.join(SCENARIO_PARAMETERS)})")
+                   help="comma-separated plant parameters to draw (default: the plant's uncertain_parameters(), "
+                        f"for the EHS {','.join(EHS().uncertain_parameters())})")
     g.add_argument("--seed", type=int, default=None, help="seed of the draws (default 0)")
     g.add_argument("--samples", type=int, default=None,
                    help="N (default: the smallest N for which 0 violations give (epsilon, beta))")
@@ -85,9 +93,55 @@ def _given(args, names):
     return [flag for key, flag in names.items() if getattr(args, key, None) is not None]
 
 
-def run(args) -> int:
+@dataclass(frozen=True)
+class CertifyRequest:
+    """Every checked input of `ehsjax certify` without `--scenario`: the `loop` (an NDSO
+    design), `lambda0` of Lemma 3, the `bounds` the paper leaves unknown (or None), the
+    output file `json` (or None)."""
+
+    loop: LoopInputs
+    lambda0: float
+    bounds: dict | None
+    json: str | None
+
+
+@dataclass(frozen=True)
+class ScenarioRequest:
+    """Every checked input of `ehsjax certify --scenario`: the loop, horizon and options
+    (`common`), the `spec`, the certificate's `epsilon`, `beta`, `n_samples`, `seed` and
+    box (`spread` around the plant parameters `params`; None: the plant's
+    `uncertain_parameters()`), `chunk_size`, the falsifier (`falsify`, `falsify_starts`,
+    `falsify_steps`, `falsify_target`), the files (`json`, `plot`, and with `--falsify`
+    the falsification figure `falsification_plot`)."""
+
+    common: CommonInputs
+    spec: Spec
+    epsilon: float
+    beta: float
+    n_samples: int
+    seed: int
+    spread: float
+    params: tuple[str, ...] | None
+    chunk_size: int
+    falsify: bool
+    falsify_starts: int
+    falsify_steps: int
+    falsify_target: str | None
+    json: str | None
+    plot: str | None
+    falsification_plot: str | None
+
+    @property
+    def drawn(self) -> tuple[str, ...]:
+        """The plant parameters the box spans (`params`, or the plant's own list)."""
+        return tuple(self.common.plant.uncertain_parameters()) if self.params is None else self.params
+
+
+def certify_request(args) -> CertifyRequest | ScenarioRequest:
+    """The one reader of `args`: the (72) request, or with `--scenario` the scenario
+    request; every input and output path checked before anything is computed."""
     if args.scenario:
-        return _run_scenario(args)
+        return _scenario_request(args)
     if args.falsify:
         raise CLIError("--falsify needs --scenario")
     extra = _given(args, _ONLY_SCENARIO)
@@ -97,19 +151,30 @@ def run(args) -> int:
     check_real("--lambda0", lambda0, lo=0.0, hi=1.0, lo_open=True, hi_open=True)
     if args.json:
         check_output_path(args.json, ".json", "--out")
-    plant, controller, _ = setup(args)
-    if controller.observer_design() is None:
+    loop = loop_inputs(args)
+    if loop.controller.observer_design() is None:
         raise CLIError(f"the certificate (72) is for the proposed controller (one with an NDSO design); got "
-                       f"--controller {args.controller!r}")
+                       f"--controller {loop.controller_name!r}")
     bounds = load_json_object(args.bounds, "bounds") if args.bounds else None
-    cert = certify(controller, plant, bounds=bounds, lambda0=lambda0)
-    print(f"Stability certificate (72) for {controller.display_name()!r} on preset {args.preset!r}")
+    return CertifyRequest(loop, lambda0, bounds, args.json)
+
+
+def run(args) -> int:
+    req = certify_request(args)
+    return _execute_scenario(req) if isinstance(req, ScenarioRequest) else _execute(req)
+
+
+def _execute(req: CertifyRequest) -> int:
+    """The (72) report of the checked request, and its JSON record."""
+    loop = req.loop
+    cert = certify(loop.controller, loop.plant, bounds=req.bounds, lambda0=req.lambda0)
+    print(f"Stability certificate (72) for {loop.controller.display_name()!r} on preset {loop.preset!r}")
     print(format_certificate(cert))
-    if args.json:
+    if req.json:
         d = cert.to_dict()
-        d.update(preset=args.preset, controller=args.controller, gains=controller.gains())
-        write_json(args.json, d)
-        print(f"wrote {args.json}")
+        d.update(preset=loop.preset, controller=loop.controller_name, gains=loop.controller.gains())
+        write_json(req.json, d)
+        print(f"wrote {req.json}")
     return 0
 
 
@@ -118,49 +183,41 @@ def _falsification_plot_path(plot: str) -> str:
     return str(p.with_name(p.stem + "-falsification.png"))
 
 
-def _run_scenario(args) -> int:
-    # Every input and output path is checked here, before anything is compiled.
-    a, spec, t1, names = _scenario_request(args)
-    plant, controller, ref = setup(args)
-    names = default_scenario_parameters(plant) if names is None else names
-    options = options_from(args)
-    options.check(t1)
-    # The certificate's own checks (epsilon, beta, box, parameter names, seed, N), still before any run.
-    _, _, n, _, _ = check_scenario_inputs(plant, controller, spec, a["epsilon"], a["beta"], args.samples, a["seed"],
-                                          names, a["spread"], None)
-    if args.falsify and a["falsify_starts"] > n:
-        raise CLIError(f"--falsify-starts {a['falsify_starts']} exceeds the {n} samples it starts from")
-    print(f"ehsjax certify --scenario: {controller.display_name()!r} on preset {args.preset!r}; N = {n} plants "
-          f"uniform in +-{100 * a['spread']:g}% of {list(names)}, seed {a['seed']}; spec: stable, steady max |e| <= "
-          f"{spec.e_max:g} {plant.output_unit()}, max |u| <= {spec.u_max:g} {plant.input_unit()}"
+def _execute_scenario(req: ScenarioRequest) -> int:
+    """The scenario certificate of the checked request, its record, figure and falsification."""
+    c, spec = req.common, req.spec
+    plant = c.plant
+    print(f"ehsjax certify --scenario: {c.controller.display_name()!r} on preset {c.preset!r}; N = {req.n_samples} "
+          f"plants uniform in +-{100 * req.spread:g}% of {list(req.drawn)}, seed {req.seed}; spec: stable, steady "
+          f"max |e| <= {spec.e_max:g} {plant.output_unit()}, max |u| <= {spec.u_max:g} {plant.input_unit()}"
           + (f", rms <= {spec.rms_max:g} {plant.output_unit()}" if spec.rms_max else ""))
-    cert = scenario_certificate(plant, controller, spec, n_samples=n, epsilon=a["epsilon"], beta=a["beta"],
-                                spread=a["spread"], params=names, seed=a["seed"], reference=ref, t1=t1,
-                                options=options, chunk_size=a["chunk_size"], progress=progress_bar("certify"))
+    cert = scenario_certificate(plant, c.controller, spec, n_samples=req.n_samples, epsilon=req.epsilon,
+                                beta=req.beta, spread=req.spread, params=req.params, seed=req.seed,
+                                reference=c.reference, t1=c.t1, options=c.options, chunk_size=req.chunk_size,
+                                progress=progress_bar("certify"))
     _print_scenario(cert)
     doc = None
-    if args.json:
+    if req.json:
         # Written now, and again with the falsification: a long search never costs the certificate.
-        doc = _scenario_doc(args, cert, controller, a["spread"])
-        write_json(args.json, doc)
-        print(f"wrote {args.json}")
-    if args.plot:
+        doc = _scenario_doc(req, cert)
+        write_json(req.json, doc)
+        print(f"wrote {req.json}")
+    if req.plot:
         from .._study_figures import fig_scenario
 
-        write_figure(args.plot, fig_scenario(cert))
-        print(f"wrote {args.plot}")
-    if args.falsify:
-        fals = falsify(plant, controller, spec, init=cert, target=args.falsify_target, starts=a["falsify_starts"],
-                       steps=a["falsify_steps"], seed=a["seed"], reference=ref, t1=t1, options=options,
-                       chunk_size=a["chunk_size"], log=print)
-        _report_falsification(args, fals, doc)
+        write_figure(req.plot, fig_scenario(cert))
+        print(f"wrote {req.plot}")
+    if req.falsify:
+        fals = falsify(plant, c.controller, spec, init=cert, target=req.falsify_target, starts=req.falsify_starts,
+                       steps=req.falsify_steps, seed=req.seed, reference=c.reference, t1=c.t1, options=c.options,
+                       chunk_size=req.chunk_size, log=print)
+        _report_falsification(req, fals, doc)
     return 0
 
 
-def _scenario_request(args):
-    """The checked scenario request: `(settings with defaults, spec, t1, names or None)`;
-    refuses options of the (72) report, falsifier options without `--falsify`, and bad
-    output paths, numbers and names."""
+def _scenario_settings(args):
+    """`(settings with defaults, spec, t1, names or None)`; refuses options of the (72)
+    report, falsifier options without `--falsify`, and bad output paths, numbers and names."""
     extra = _given(args, _ONLY_72)
     if extra:
         raise CLIError(f"{', '.join(extra)}: option(s) of the (72) certificate, not used with --scenario")
@@ -187,6 +244,21 @@ def _scenario_request(args):
     return a, spec, t1, names
 
 
+def _scenario_request(args) -> ScenarioRequest:
+    """The checked scenario request (`_scenario_settings`, then the loop, the options and
+    the certificate's own checks: epsilon, beta, box, parameter names, seed, N)."""
+    a, spec, t1, names = _scenario_settings(args)
+    common = common_request(args, t1)
+    _, _, n, _, _ = check_scenario_inputs(common.plant, common.controller, spec, a["epsilon"], a["beta"],
+                                          args.samples, a["seed"], names, a["spread"], None)
+    if args.falsify and a["falsify_starts"] > n:
+        raise CLIError(f"--falsify-starts {a['falsify_starts']} exceeds the {n} samples it starts from")
+    return ScenarioRequest(common, spec, a["epsilon"], a["beta"], n, a["seed"], a["spread"], names, a["chunk_size"],
+                           bool(args.falsify), a["falsify_starts"], a["falsify_steps"], args.falsify_target,
+                           args.json, args.plot,
+                           _falsification_plot_path(args.plot) if args.plot and args.falsify else None)
+
+
 def _print_scenario(cert) -> None:
     meta = cert.meta
     print(cert.statement)
@@ -201,16 +273,18 @@ def _print_scenario(cert) -> None:
     print(f"({how(meta)}; {meta['wall_time_s']:.1f} s wall for {meta['n_configs']} runs incl. compile)")
 
 
-def _scenario_doc(args, cert, controller, spread) -> dict:
+def _scenario_doc(req: ScenarioRequest, cert) -> dict:
     """The certificate's record with what the command line chose (preset, controller, gains)."""
+    loop = req.common.loop
     doc = cert.to_dict()
-    doc["how"].update(preset=args.preset, controller_preset=args.controller,
-                      plant_model=args.plant_model or "default for the controller")
-    doc.update(preset=args.preset, controller=args.controller, gains=controller.gains(), box_spread=spread)
+    doc["how"].update(preset=loop.preset, controller_preset=loop.controller_name,
+                      plant_model=loop.plant_model or "default for the controller")
+    doc.update(preset=loop.preset, controller=loop.controller_name, gains=loop.controller.gains(),
+               box_spread=req.spread)
     return doc
 
 
-def _report_falsification(args, fals, doc) -> None:
+def _report_falsification(req: ScenarioRequest, fals, doc) -> None:
     """Print the falsifier's outcome; write its figure and the record with it, where asked."""
     c = fals.comparison
     fw = fals.worst
@@ -219,12 +293,12 @@ def _report_falsification(args, fals, doc) -> None:
           f"{c['gradient_wall_s_including_compile']:.0f} s; random: {c['random_worst_margin']:.4g} "
           f"in {c['random_rollouts']} rollouts, {c['random_wall_s_including_compile']:.0f} s")
     print("  worst found: " + ", ".join(f"{k} = {v:.4g}" for k, v in fw["params"].items()))
-    if args.plot:
+    if req.falsification_plot:
         from .._study_figures import fig_falsification
 
-        write_figure(_falsification_plot_path(args.plot), fig_falsification(fals))
-        print(f"wrote {_falsification_plot_path(args.plot)}")
+        write_figure(req.falsification_plot, fig_falsification(fals))
+        print(f"wrote {req.falsification_plot}")
     if doc is not None:
         doc["falsification"] = fals.to_dict()
-        write_json(args.json, doc)
-        print(f"wrote {args.json} (with the falsification)")
+        write_json(req.json, doc)
+        print(f"wrote {req.json} (with the falsification)")

@@ -3,11 +3,14 @@ the checks every command runs before it computes (inputs, memory, expected time)
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import jax
 import numpy as np
 
+from ..._batch._box import parameter_box
 from ..._batch._checkpoint import check_folder
 from ..._core._validate import check_integer
 from ..._designs import (
@@ -26,9 +29,10 @@ from .._inputs import apply_gains, load_gains, load_plant_overrides, load_refere
 from .._io import CLIError
 from .._user import is_import_spec, user_controller, user_plant
 
-__all__ = ["CLIError", "add_common", "add_solver", "add_yes", "build_plant", "check_count", "check_memory",
-           "check_reference_fits", "check_run_time", "check_seed", "check_t1", "fmt", "how", "options_from", "setup",
-           "solver_from", "state_size"]
+__all__ = ["CLIError", "CommonInputs", "LoopInputs", "RunTime", "add_common", "add_solver", "add_yes", "build_plant",
+           "check_count", "check_memory", "check_parameter_box", "check_reference_fits", "check_run_time",
+           "check_seed", "check_t1", "checked_options", "common_request", "fmt", "how", "loop_inputs", "options_from",
+           "parameter_names", "print_run_time", "solver_from", "state_size"]
 
 # The most memory a command may plan to hold in saved arrays (metric grid, saved
 # trajectory, the signals of one batched chunk) before it refuses to start.
@@ -159,20 +163,69 @@ def _controller_for(args, name, plant):
         raise CLIError(str(e)) from None
 
 
-def setup(args):
-    """Plant, controller, reference from the common options (validated, nothing compiled).
-    Sets `args.controller` and `args.preset` to what was resolved, for records."""
+@dataclass(frozen=True)
+class LoopInputs:
+    """The closed loop a command runs, resolved from the common options (nothing compiled):
+    `plant`, `controller` (None for a command without `--controller`), `reference` (the
+    checked one, or the plant's own), and the names its records give: `preset` (a user's
+    plant by its `module:attribute`), `controller_name` (the resolved `--controller`),
+    `plant_model` (`--plant-model` as given, None for the default)."""
+
+    plant: Any
+    controller: Any
+    reference: Any
+    preset: str
+    controller_name: str | None
+    plant_model: str | None
+
+
+@dataclass(frozen=True)
+class CommonInputs:
+    """What every command that runs the loop shares: the `loop` (`LoopInputs`), the
+    checked horizon `t1` and the `options` (the solver named on the command line)."""
+
+    loop: LoopInputs
+    t1: float
+    options: Options
+
+    @property
+    def plant(self):
+        return self.loop.plant
+
+    @property
+    def controller(self):
+        return self.loop.controller
+
+    @property
+    def reference(self):
+        return self.loop.reference
+
+    @property
+    def preset(self) -> str:
+        return self.loop.preset
+
+    @property
+    def controller_name(self) -> str | None:
+        return self.loop.controller_name
+
+
+def _default_controller(model: str) -> str:
+    if model == "ehs-valve":
+        return "proposed-valve"
+    return "proposed-revised" if model == "ehs" else "rule-proposed"
+
+
+def loop_inputs(args) -> LoopInputs:
+    """Plant, controller, reference from the common options (validated, nothing compiled),
+    with the names records give them (`args` is left as parsed)."""
     takes_controller = "controller" in vars(args)
     name = vars(args).get("controller")
     model = args.plant_model or (CONTROLLER_PLANT.get(name) if name in CONTROLLER_PLANT else None) or "ehs"
     plant = build_plant(model, args.preset, args.plant)
     # records name a user's plant by its module:attribute
-    args.preset = args.preset or ("paper" if model in PLANT_MODELS else model)
+    preset = args.preset or ("paper" if model in PLANT_MODELS else model)
     if takes_controller and name is None:
-        name = "proposed-revised" if model in ("ehs", "ehs-valve") else "rule-proposed"
-        if model == "ehs-valve":
-            name = "proposed-valve"
-        args.controller = name
+        name = _default_controller(model)
     controller = _controller_for(args, name, plant) if name is not None else None
     gains = load_gains(args.gains) if args.gains else None
     if controller is not None and gains:
@@ -184,7 +237,22 @@ def setup(args):
             check_loop(plant, controller, ref)
         except ValueError as e:
             raise CLIError(str(e)) from None
-    return plant, controller, ref
+    return LoopInputs(plant, controller, ref, preset, name, args.plant_model)
+
+
+def checked_options(args, t1: float, base: Options = DEFAULT_OPTIONS) -> Options:
+    """`base` with the solver named on the command line, checked against the horizon `t1`."""
+    options = options_from(args, base)
+    options.check(t1)
+    return options
+
+
+def common_request(args, t1: float, *, base: Options = DEFAULT_OPTIONS, loop: LoopInputs | None = None
+                   ) -> CommonInputs:
+    """The loop (`loop_inputs`, or `loop` where a command checks more in between) and the
+    options for the checked horizon `t1`."""
+    loop = loop_inputs(args) if loop is None else loop
+    return CommonInputs(loop, t1, checked_options(args, t1, base))
 
 
 # ---- numbers in range ------------------------------------------------------------------
@@ -207,6 +275,31 @@ def check_t1(t1, flag: str = "--t1") -> float:
         return check_horizon(t1)
     except ValueError as e:
         raise CLIError(f"{flag}: {e}") from None
+
+
+def parameter_names(text: str | None, flag: str = "--params") -> tuple[str, ...] | None:
+    """The comma-separated plant parameters of `flag` (None: not given), none twice."""
+    names = None if text is None else tuple(n.strip() for n in text.split(",") if n.strip())
+    if names is not None and not names:
+        raise CLIError(f"{flag} names no plant parameter")
+    if names is not None and len(set(names)) != len(names):
+        raise CLIError(f"{flag} names a parameter twice: {list(names)}")
+    return names
+
+
+def check_parameter_box(plant, names, spread: float, flag: str = "--params") -> None:
+    """Every name a parameter of `plant`, both ends of its `+-spread` box a valid plant."""
+    known = plant.parameter_names()
+    unknown = [n for n in names if n not in known]
+    if unknown:
+        raise CLIError(f"unknown plant parameter(s) {unknown} in {flag}; known: {sorted(known)}")
+    try:
+        box = parameter_box(plant, spread, names)
+        for n, (lo, hi) in box.items():  # both ends of the box through the plant's checks
+            plant.replace(**{n: lo})
+            plant.replace(**{n: hi})
+    except ValueError as e:
+        raise CLIError(f"the +-{100 * spread:g}% box is not a valid plant: {e}") from None
 
 
 def _size(n_bytes: float) -> str:
@@ -267,18 +360,31 @@ def _duration(s: float) -> str:
     return f"{s / 86400:.1f} days"
 
 
-def check_run_time(args, controller_name: str, n_configs: int, t1: float, command: str) -> float:
-    """Print the expected time of a batched run before it starts; refuse one expected to
-    take longer than `MAX_RUN_S_WITHOUT_YES` unless `--yes` was given."""
+@dataclass(frozen=True)
+class RunTime:
+    """The expected wall time of a batched run: `seconds` and `how` it was estimated."""
+
+    seconds: float
+    how: str
+
+
+def check_run_time(yes: bool, controller_name: str, n_configs: int, t1: float) -> RunTime:
+    """The expected time of a batched run; refuses one expected to take longer than
+    `MAX_RUN_S_WITHOUT_YES` unless `yes` (`--yes`)."""
     secs, how_ = expected_run_time(controller_name, n_configs, t1)
-    if secs > MAX_RUN_S_WITHOUT_YES and not getattr(args, "yes", False):
+    if secs > MAX_RUN_S_WITHOUT_YES and not yes:
         raise CLIError(
             f"this run is expected to take about {_duration(secs)} ({how_}), above the "
             f"{MAX_RUN_S_WITHOUT_YES / 60:g}-minute limit of a run without --yes: pass --yes to run it anyway, "
             "or use fewer configurations or a shorter --t1"
         )
-    print(f"ehsjax {command}: expected time about {_duration(secs)} ({how_}; an accelerator is usually faster)")
-    return secs
+    return RunTime(secs, how_)
+
+
+def print_run_time(command: str, run_time: RunTime) -> None:
+    """The expected time, printed before a batched run starts."""
+    print(f"ehsjax {command}: expected time about {_duration(run_time.seconds)} ({run_time.how}; an accelerator "
+          "is usually faster)")
 
 
 def fmt(v):
@@ -309,19 +415,23 @@ def add_resume(p):
                    help="continue an interrupted run of the same --out from its finished chunks (kept in OUT.chunks/)")
 
 
-def checkpoint_for(args) -> Path:
+def checkpoint_for(out: str, resume: bool) -> Path:
     """The folder of finished chunks of `--out` (`OUT.chunks`), checked before computing."""
-    folder = Path(str(args.out) + ".chunks")
+    folder = Path(str(out) + ".chunks")
     check_folder(folder)  # a folder that cannot be created is refused before computing
     if folder.exists() and not folder.is_dir():
         raise CLIError(f"{str(folder)!r} exists and is not a folder; remove it")
-    if folder.exists() and not args.resume:
-        raise CLIError(f"an interrupted run of {str(args.out)!r} left its finished chunks in {str(folder)!r}; "
+    if folder.exists() and not resume:
+        raise CLIError(f"an interrupted run of {str(out)!r} left its finished chunks in {str(folder)!r}; "
                        "continue it with --resume, or remove that folder to start again")
-    if args.resume and folder.exists():
+    return folder
+
+
+def start_checkpoint(folder: Path, resume: bool) -> None:
+    """Say how many finished chunks a resumed run starts from."""
+    if resume and folder.exists():
         n = len(list(folder.glob("chunk_*.npz")))
         print(f"resuming from {n} finished chunk(s) in {folder}/")
-    return folder
 
 
 def finish_checkpoint(folder: Path) -> None:

@@ -41,7 +41,7 @@ def apply_quiet(args) -> None:
     _progress.set_quiet(bool(getattr(args, "quiet", False)))
 
 
-def progress_message(args, text: str) -> None:
+def progress_message(quiet: bool, text: str) -> None:
     """A progress line on stderr (not with --quiet)."""
-    if not getattr(args, "quiet", False):
+    if not quiet:
         print(text, file=sys.stderr, flush=True)

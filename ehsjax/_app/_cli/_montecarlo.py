@@ -2,27 +2,35 @@
 
 from __future__ import annotations
 
-from ..._batch._box import parameter_box
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
 from ..._batch._montecarlo import MC_PARAMETERS, montecarlo
 from ..._core._validate import check_spread
 from .._io import atomic_write, check_output_path, write_figure, write_json
 from .._progress import progress_bar
 from .._tables import format_montecarlo
 from ._common import (
-    CLIError,
+    CommonInputs,
+    RunTime,
     add_common,
     add_resume,
     add_solver,
     add_yes,
     check_count,
     check_memory,
+    check_parameter_box,
     check_run_time,
     check_seed,
     check_t1,
     checkpoint_for,
+    common_request,
     finish_checkpoint,
-    options_from,
-    setup,
+    parameter_names,
+    print_run_time,
+    start_checkpoint,
 )
 from ._sample_rate import add_sampled_loop, sampled_loop_from, sampled_text
 
@@ -48,9 +56,32 @@ def add_arguments(p):
     add_yes(p)
 
 
-def _checked(args):
-    """Every value checked before anything is compiled: output paths, numbers, names, the
-    sampled box (each parameter at both ends); returns what `run` needs."""
+@dataclass(frozen=True)
+class MontecarloRequest:
+    """Every checked input of `ehsjax montecarlo`: the loop, horizon and options (`common`),
+    the digital loop (`sampled`, or None), the draws (`samples`, `spread`, `seed`, the
+    parameter `names`), the batching (`chunk_size`, the `checkpoint` folder, `resume`), the
+    files (`out`, `plot`, `json`), the expected `run_time`, `quiet`."""
+
+    common: CommonInputs
+    sampled: Any
+    samples: int
+    spread: float
+    seed: int
+    names: tuple[str, ...]
+    chunk_size: int
+    checkpoint: Path
+    resume: bool
+    out: str
+    plot: str | None
+    json: str | None
+    run_time: RunTime
+    quiet: bool
+
+
+def montecarlo_request(args) -> MontecarloRequest:
+    """The one reader of `args`: every value checked before anything is compiled (output
+    paths, numbers, names, the sampled box at both ends, memory, expected time, checkpoint)."""
     check_output_path(args.out, ".npz", "--out")
     if args.plot is not None:
         check_output_path(args.plot, ".png", "--plot")
@@ -58,63 +89,56 @@ def _checked(args):
         check_output_path(args.json, ".json", "--json")
     samples = check_count(args.samples, "--samples")
     spread = check_spread(args.spread, "--spread")
-    check_seed(args.seed)
-    check_count(args.chunk_size, "--chunk-size")
+    seed = check_seed(args.seed)
+    chunk_size = check_count(args.chunk_size, "--chunk-size")
     t1 = check_t1(args.t1)
-    names = None if args.params is None else tuple(n.strip() for n in args.params.split(",") if n.strip())
-    if names is not None and not names:
-        raise CLIError("--params names no plant parameter")
-    if names is not None and len(set(names)) != len(names):
-        raise CLIError(f"--params names a parameter twice: {list(names)}")
-    plant, controller, ref = setup(args)
-    names = tuple(plant.uncertain_parameters()) if names is None else names
-    options = options_from(args)
-    options.check(t1)
-    sampled, options = sampled_loop_from(args, plant, controller, ref, t1, options)
-    known = plant.parameter_names()
-    unknown = [n for n in names if n not in known]
-    if unknown:
-        raise CLIError(f"unknown plant parameter(s) {unknown} in --params; known: {sorted(known)}")
-    try:
-        box = parameter_box(plant, spread, names)
-        for n, (lo, hi) in box.items():  # both ends of the box through the plant's checks
-            plant.replace(**{n: lo})
-            plant.replace(**{n: hi})
-    except ValueError as e:
-        raise CLIError(f"the +-{100 * spread:g}% box is not a valid plant: {e}") from None
-    return samples, spread, t1, names, plant, controller, ref, options, sampled
+    names = parameter_names(args.params)
+    common = common_request(args, t1)
+    names = tuple(common.plant.uncertain_parameters()) if names is None else names
+    sampled, options = sampled_loop_from(args, common.plant, common.controller, common.reference, t1, common.options)
+    common = dataclasses.replace(common, options=options)
+    check_parameter_box(common.plant, names, spread)
+    check_memory(t1, options, batch=min(chunk_size, samples), fix="shorten --t1 or lower --chunk-size")
+    run_time = check_run_time(args.yes, common.controller_name, samples, t1)
+    folder = checkpoint_for(args.out, args.resume)
+    return MontecarloRequest(common, sampled, samples, spread, seed, names, chunk_size, folder, bool(args.resume),
+                             args.out, args.plot, args.json, run_time, bool(args.quiet))
 
 
 def run(args) -> int:
-    # Everything is checked before anything is compiled (_checked), then memory and expected time.
-    samples, spread, t1, names, plant, controller, ref, options, sampled = _checked(args)
-    check_memory(t1, options, batch=min(args.chunk_size, samples), fix="shorten --t1 or lower --chunk-size")
-    check_run_time(args, args.controller, samples, t1, "montecarlo")
-    print(f"ehsjax montecarlo: {controller.display_name()!r} on preset {args.preset!r}, {samples} plants, "
-          f"+-{100 * spread:g}% uniform on {list(names)}, seed {args.seed}, t1 = {t1:g} s")
-    folder = checkpoint_for(args)
-    mc = montecarlo(plant, controller, samples, spread, args.seed, t1, reference=ref, names=names,
-                    options=options, chunk_size=args.chunk_size,
-                    progress=progress_bar("montecarlo"), checkpoint=folder, resume=args.resume, sampled=sampled)
-    mc.sweep.meta.update(preset=args.preset, controller_preset=args.controller)
-    atomic_write(args.out, mc.save, ".npz")
-    finish_checkpoint(folder)
-    print(format_montecarlo(mc.table, plant.output_unit()))
+    return _execute(montecarlo_request(args))
+
+
+def _execute(req: MontecarloRequest) -> int:
+    """Run the checked request: the batched draws, the file, the table, the figure and JSON."""
+    c = req.common
+    print_run_time("montecarlo", req.run_time)
+    print(f"ehsjax montecarlo: {c.controller.display_name()!r} on preset {c.preset!r}, {req.samples} plants, "
+          f"+-{100 * req.spread:g}% uniform on {list(req.names)}, seed {req.seed}, t1 = {c.t1:g} s")
+    start_checkpoint(req.checkpoint, req.resume)
+    mc = montecarlo(c.plant, c.controller, req.samples, req.spread, req.seed, c.t1, reference=c.reference,
+                    names=req.names, options=c.options, chunk_size=req.chunk_size,
+                    progress=progress_bar("montecarlo"), checkpoint=req.checkpoint, resume=req.resume,
+                    sampled=req.sampled)
+    mc.sweep.meta.update(preset=c.preset, controller_preset=c.controller_name)
+    atomic_write(req.out, mc.save, ".npz")
+    finish_checkpoint(req.checkpoint)
+    print(format_montecarlo(mc.table, c.plant.output_unit()))
     m = mc.sweep.meta
     grid = m.get("metric_grid") or f"a {m['metric_dt']:g} s grid"
     print(f"(solver {m['solver']}; steady window {m['steady_window']}; metrics on {grid}; "
           f"{m['wall_time_s']:.1f} s wall incl. compile)")
     if m.get("sampled_loop"):
         print(f"(every plant: {sampled_text(m['sampled_loop'])})")
-    if args.plot:
+    if req.plot:
         from .._study_figures import fig_montecarlo
 
-        write_figure(args.plot, fig_montecarlo(mc))
-        print(f"wrote {args.plot}")
-    if args.json:
-        doc = {"table": mc.table, "spread": spread, "seed": args.seed, "t1": t1, "controller": args.controller,
-               "preset": args.preset, "box": m["montecarlo_box"], "sampled_loop": m.get("sampled_loop")}
-        write_json(args.json, doc)
-        print(f"wrote {args.json}")
-    print(f"wrote {args.out}")
+        write_figure(req.plot, fig_montecarlo(mc))
+        print(f"wrote {req.plot}")
+    if req.json:
+        doc = {"table": mc.table, "spread": req.spread, "seed": req.seed, "t1": c.t1, "controller": c.controller_name,
+               "preset": c.preset, "box": m["montecarlo_box"], "sampled_loop": m.get("sampled_loop")}
+        write_json(req.json, doc)
+        print(f"wrote {req.json}")
+    print(f"wrote {req.out}")
     return 0

@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import math
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..._batch._sample_rate import sample_rate_search
 from ..._designs import CONTROLLERS, make_controller, make_plant
-from ..._loop._options import DEFAULT_OPTIONS, Bounds
+from ..._loop._options import DEFAULT_OPTIONS, Bounds, Options
 from .._io import check_output_path, write_figure, write_json
 from ._common import CLIError, check_t1, fmt
 from ._grammar import deprecated
@@ -147,20 +149,48 @@ def sampled_text(d: dict) -> str:
             f"{d['u_limit']}")
 
 
-def run(args) -> int:
+@dataclass(frozen=True)
+class SampleRateRequest:
+    """Every checked input of `ehsjax sample-rate`: the files (`json`, `figure`), the
+    horizon `t1`, the `controllers` by name, the discretisation `methods`, the log `grid`
+    of sample periods and `bisect` rounds, the `delays`, the sensor `bits` and quantiser
+    `y_range`, the spec `factor`, the step budget `interval_steps`, the divergence
+    `u_bound`, the `options` they make, the `preset` and its `plant`."""
+
+    json: str
+    figure: str | None
+    t1: float
+    controllers: tuple[str, ...]
+    methods: tuple[str, ...]
+    grid: tuple[float, ...]
+    bisect: int
+    delays: tuple[int, ...]
+    bits: tuple
+    y_range: tuple | None
+    factor: float
+    interval_steps: int
+    u_bound: float
+    options: Options
+    preset: str
+    plant: Any
+
+
+def sample_rate_request(args) -> SampleRateRequest:
+    """The one reader of `args`: output paths, horizon, names and numbers checked before
+    anything is computed."""
     if not args.json:
         raise CLIError("--out FILE.json is required (where the sample-rate result is written)")
     check_output_path(args.json, ".json", "--out")
     if args.figure:
         check_output_path(args.figure, ".png", "--figure")
     t1 = check_t1(args.t1)
-    names = [n.strip() for n in args.controllers.split(",") if n.strip()]
+    names = tuple(n.strip() for n in args.controllers.split(",") if n.strip())
     for n in names:
         if n not in CONTROLLERS:
             raise CLIError(f"unknown controller {n!r}; known: {', '.join(CONTROLLERS)}")
-    grid = _floats(args.grid, "--grid")
-    delays = [int(v) for v in _floats(args.delays, "--delays")]
-    bits = _bits(args.bits)
+    grid = tuple(_floats(args.grid, "--grid"))
+    delays = tuple(int(v) for v in _floats(args.delays, "--delays"))
+    bits = tuple(_bits(args.bits))
     y_range = None if args.y_range is None else tuple(_floats(args.y_range, "--y-range"))
     if args.interval_steps < 1:
         raise CLIError(f"--interval-steps must be >= 1; got {args.interval_steps}")
@@ -169,37 +199,52 @@ def run(args) -> int:
     solver = dataclasses.replace(DEFAULT_OPTIONS.solver, max_steps=int(args.interval_steps))
     options = dataclasses.replace(DEFAULT_OPTIONS, solver=solver, bounds=Bounds(u_bound=float(args.u_bound)))
     plant = make_plant("ehs", args.preset)
-    results = []
-    for n in names:
-        c = make_controller(n, plant)
-        declared = c.linear_parts(plant, None)
-        methods = []
-        for m in (v.strip() for v in args.methods.split(",") if v.strip()):
-            if m.startswith("zoh[") and any(b not in declared for b in m[4:-1].split("+")):
-                print(f"{n}: method {m} skipped (declared linear blocks: {sorted(declared)})")
-                continue
-            methods.append(m)
-        r = sample_rate_search(plant, c, None, t1, grid=grid, methods=methods, delays=delays, quantisations=bits,
-                               y_range=y_range, factor=args.factor, bisect=args.bisect, options=options)
-        results.append(r)
-        print(f"{n}: continuous steady max |e| {fmt(r['continuous']['max_abs_error_steady'])} m; spec: {r['spec']}")
-        for lim in r["limits"]:
-            q = "exact y" if lim["bits"] is None else f"{lim['bits']}-bit y"
-            rate = "none on the grid" if lim["Ts_max"] is None else f"Ts <= {lim['Ts_max']:.4g} s " \
-                f"({lim['rate_min_hz']:.4g} Hz)"
-            print(f"  {lim['method']:24s} delay {lim['delay']}  {q:10s}  {rate}; {lim['note']}")
-        print(f"  ({r['wall_s']:.0f} s wall, t1 = {t1:g} s, steady window {r['steady_window']})")
-    doc = {"command": "ehsjax sample-rate", "preset": args.preset, "t1": t1, "grid": grid, "factor": args.factor,
-           "interval_step_budget": args.interval_steps, "u_bound": args.u_bound,
+    methods = tuple(v.strip() for v in args.methods.split(",") if v.strip())
+    return SampleRateRequest(args.json, args.figure, t1, names, methods, grid, args.bisect, delays, bits, y_range,
+                             args.factor, args.interval_steps, args.u_bound, options, args.preset, plant)
+
+
+def run(args) -> int:
+    return _execute(sample_rate_request(args))
+
+
+def _search(req: SampleRateRequest, name: str) -> dict:
+    """The search of one controller (a zoh[...] it does not declare skipped), printed."""
+    c = make_controller(name, req.plant)
+    declared = c.linear_parts(req.plant, None)
+    methods = []
+    for m in req.methods:
+        if m.startswith("zoh[") and any(b not in declared for b in m[4:-1].split("+")):
+            print(f"{name}: method {m} skipped (declared linear blocks: {sorted(declared)})")
+            continue
+        methods.append(m)
+    r = sample_rate_search(req.plant, c, None, req.t1, grid=list(req.grid), methods=methods, delays=list(req.delays),
+                           quantisations=list(req.bits), y_range=req.y_range, factor=req.factor, bisect=req.bisect,
+                           options=req.options)
+    print(f"{name}: continuous steady max |e| {fmt(r['continuous']['max_abs_error_steady'])} m; spec: {r['spec']}")
+    for lim in r["limits"]:
+        q = "exact y" if lim["bits"] is None else f"{lim['bits']}-bit y"
+        rate = "none on the grid" if lim["Ts_max"] is None else f"Ts <= {lim['Ts_max']:.4g} s " \
+            f"({lim['rate_min_hz']:.4g} Hz)"
+        print(f"  {lim['method']:24s} delay {lim['delay']}  {q:10s}  {rate}; {lim['note']}")
+    print(f"  ({r['wall_s']:.0f} s wall, t1 = {req.t1:g} s, steady window {r['steady_window']})")
+    return r
+
+
+def _execute(req: SampleRateRequest) -> int:
+    """Run the checked request: every controller's search, the JSON record, the figure."""
+    results = [_search(req, n) for n in req.controllers]
+    doc = {"command": "ehsjax sample-rate", "preset": req.preset, "t1": req.t1, "grid": list(req.grid),
+           "factor": req.factor, "interval_step_budget": req.interval_steps, "u_bound": req.u_bound,
            "how": "sampled loop of ehsjax.simulate_sampled on the digital controller's step (ZOH on u, plant by "
                   "the default solver between samples), all grid points and variants of a controller in one vmapped "
                   "call per delay; continuous reference by ehsjax.simulate on the same horizon",
            "results": results}
-    write_json(args.json, doc)
-    print(f"wrote {args.json}")
-    if args.figure:
-        write_figure(args.figure, _figure(results, t1))
-        print(f"wrote {args.figure}")
+    write_json(req.json, doc)
+    print(f"wrote {req.json}")
+    if req.figure:
+        write_figure(req.figure, _figure(results, req.t1))
+        print(f"wrote {req.figure}")
     return 0
 
 

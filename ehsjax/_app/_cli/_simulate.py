@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,7 +13,17 @@ from ..._core._results import RESULT_CODES
 from ..._loop._analysis import estimation_errors, true_terms_along
 from ..._loop._continuous import simulate
 from .._io import atomic_write, check_output_path, json_ready
-from ._common import add_common, add_solver, check_memory, check_t1, fmt, how, options_from, setup, state_size
+from ._common import (
+    CommonInputs,
+    add_common,
+    add_solver,
+    check_memory,
+    check_t1,
+    common_request,
+    fmt,
+    how,
+    state_size,
+)
 from ._grammar import progress_message
 
 HELP = "simulate one closed loop and save it as .npz"
@@ -49,27 +60,50 @@ def _arrays(plant, controller, sim, meta):
 SAVE_DT = 1e-3  # the saved trajectory's spacing (simulate's default)
 
 
-def run(args) -> int:
-    # Everything is checked before anything is compiled: output path, horizon, inputs, memory.
+@dataclass(frozen=True)
+class SimulateRequest:
+    """Every checked input of `ehsjax simulate`: the loop, horizon and options (`common`),
+    the output file `out` and `quiet`."""
+
+    common: CommonInputs
+    out: str
+    quiet: bool
+
+
+def simulate_request(args) -> SimulateRequest:
+    """The one reader of `args`: everything checked before anything is compiled (output
+    path, horizon, inputs, solver, memory)."""
     check_output_path(args.out, ".npz", "--out")
     t1 = check_t1(args.t1)
-    plant, controller, ref = setup(args)
-    options = options_from(args)
-    options.check(t1)
-    check_memory(t1, options, save_dt=SAVE_DT, n_state=state_size(plant, controller, ref))
-    progress_message(args, f"simulating {controller.display_name()} for {t1:g} s (the first run compiles the loop) ...")
-    sim = simulate(plant, controller, ref, t1, options=options, save_dt=min(SAVE_DT, t1))
-    progress_message(args, f"done in {sim.meta['wall_time_s_including_any_compile']:.1f} s including compilation")
+    common = common_request(args, t1)
+    check_memory(t1, common.options, save_dt=SAVE_DT,
+                 n_state=state_size(common.plant, common.controller, common.reference))
+    return SimulateRequest(common, args.out, bool(args.quiet))
+
+
+def run(args) -> int:
+    return _execute(simulate_request(args))
+
+
+def _execute(req: SimulateRequest) -> int:
+    """Run the checked request: one closed loop, one file, a summary."""
+    c = req.common
+    plant, controller, t1 = c.plant, c.controller, c.t1
+    progress_message(req.quiet, f"simulating {controller.display_name()} for {t1:g} s (the first run compiles the "
+                                "loop) ...")
+    sim = simulate(plant, controller, c.reference, t1, options=c.options, save_dt=min(SAVE_DT, t1))
+    progress_message(req.quiet, f"done in {sim.meta['wall_time_s_including_any_compile']:.1f} s including "
+                                "compilation")
     meta = dict(sim.meta)
-    meta.update(preset=args.preset, metrics=sim.metrics, result=sim.result,
+    meta.update(preset=c.preset, metrics=sim.metrics, result=sim.result,
                 result_text=RESULT_CODES[sim.result], stats=sim.stats)
     arrays = _arrays(plant, controller, sim, meta)
     # One file: the Simulation as `ehsjax.load` reads it, plus the flat arrays and `meta` this
     # command has always written (those the Simulation already holds under the same name are kept once).
     own = result_arrays(sim)
     extra = {k: v for k, v in arrays.items() if k not in own}
-    atomic_write(args.out, lambda tmp: save_result(sim, tmp, extra), ".npz")
-    print(f"{controller.display_name()} on preset {args.preset!r}: {RESULT_CODES[sim.result]}")
+    atomic_write(req.out, lambda tmp: save_result(sim, tmp, extra), ".npz")
+    print(f"{controller.display_name()} on preset {c.preset!r}: {RESULT_CODES[sim.result]}")
     for k in [m for m in METRIC_NAMES if m in sim.metrics]:
         unit = metric_unit(k, plant.output_unit(), plant.input_unit())
         print(f"  {k:26s} {fmt(sim.metrics[k])}{' ' + unit if unit else ''}")
@@ -78,5 +112,5 @@ def run(args) -> int:
         est = meta["max_abs_estimation_error_steady"]
         print(f"  {'max |x_k - xhat_k| steady':26s} " + ", ".join(fmt(v) for v in est))
     print(f"  ({how(meta)}; {sim.stats['num_steps']} steps)")
-    print(f"wrote {args.out}")
+    print(f"wrote {req.out}")
     return 0

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -14,6 +18,8 @@ from .._io import atomic_write, check_output_path, write_figure
 from .._progress import progress_bar
 from ._common import (
     CLIError,
+    CommonInputs,
+    RunTime,
     add_common,
     add_resume,
     add_solver,
@@ -24,9 +30,10 @@ from ._common import (
     check_seed,
     check_t1,
     checkpoint_for,
+    common_request,
     finish_checkpoint,
-    options_from,
-    setup,
+    print_run_time,
+    start_checkpoint,
 )
 from ._sample_rate import add_sampled_loop, sampled_loop_from, sampled_text
 
@@ -52,11 +59,37 @@ def add_arguments(p):
     add_yes(p)
 
 
-def _params(args, plant, controller):
+@dataclass(frozen=True)
+class ParameterGrid:
+    """The swept values, checked: `ranges` `(name, lo, hi, count)`, a grid of their counts
+    or (`random`) that many samples of the box drawn with `seed`; `log` spacing."""
+
+    ranges: tuple
+    random: int | None
+    seed: int
+    log: bool
+
+    @property
+    def names(self) -> list[str]:
+        return [r[0] for r in self.ranges]
+
+    @property
+    def size(self) -> int:
+        return self.random if self.random is not None else math.prod(c for _, _, _, c in self.ranges)
+
+    def values(self) -> dict:
+        """The values of every configuration (allocated here, after every check)."""
+        if self.random is not None:
+            return random_samples({n: (lo, hi) for n, lo, hi, _ in self.ranges}, self.random, self.seed,
+                                  log=self.log)
+        return grid({n: (lo, hi, c) for n, lo, hi, c in self.ranges}, log=self.log)
+
+
+def _parameter_grid(param, random, seed, log, plant, controller) -> ParameterGrid:
     """The swept values, after checking names, counts, sizes and values (nothing allocated
     before the total number of configurations is known to be within the limit)."""
     try:
-        ranges = [parse_range(t) for t in args.param]
+        ranges = tuple(parse_range(t) for t in param)
     except ValueError as e:
         raise CLIError(str(e)) from None
     names = [r[0] for r in ranges]
@@ -65,38 +98,36 @@ def _params(args, plant, controller):
     spec = resolve(plant, controller, names, what="sweep parameter (--param)")
     # The extremes of every range through the constructors' checks (e.g. gamma2 < 0, Ps <= Pt).
     validate_values(plant, controller, spec, [np.array([lo, hi]) for _, lo, hi, _ in ranges])
-    if args.random is not None:
-        n = check_count(args.random, "--random")
-        return names, n, lambda: random_samples({n_: (lo, hi) for n_, lo, hi, _ in ranges}, n, args.seed,
-                                                log=args.log)
-    grid_ranges = {n_: (lo, hi, c) for n_, lo, hi, c in ranges}
+    if random is not None:
+        return ParameterGrid(ranges, check_count(random, "--random"), seed, log)
     n = math.prod(c for _, _, _, c in ranges)
     if n > MAX_CONFIGS:
         counts = " x ".join(str(c) for _, _, _, c in ranges)
         raise CLIError(f"the grid has {counts} = {n} configurations, above the limit of {MAX_CONFIGS}: use fewer "
                        "points per --param (or --random N)")
-    if args.log:
+    if log:
         bad = [(n_, lo) for n_, lo, _, _ in ranges if lo <= 0]
         if bad:
             raise CLIError(f"--log needs positive ranges; {bad[0][0]!r} starts at {bad[0][1]}")
-    return names, n, lambda: grid(grid_ranges, log=args.log)
+    return ParameterGrid(ranges, None, seed, log)
 
 
-def _report(res, names, args):
+def _report(res, req: SweepRequest):
     ok = int(np.sum(res.result == 0))
-    print(f"{res.n} configurations of {res.meta['controller']!r} on preset {args.preset!r}: {ok} succeeded")
+    names = req.grid.names
+    print(f"{res.n} configurations of {res.meta['controller']!r} on preset {req.common.preset!r}: {ok} succeeded")
     for code in sorted(set(res.result.tolist()) - {0}):
         print(f"  {int(np.sum(res.result == code))} x code {code}: {RESULT_CODES[code]}")
-    print(f"best {args.top} by {args.metric}:")
+    print(f"best {req.top} by {req.metric}:")
     shown = ["max_abs_error_steady", "rms_error_steady", "max_abs_u", "overshoot", "settling_time", "iae",
              "total_variation_u"]
-    cols = names + shown + ([args.metric] if args.metric not in shown else [])
+    cols = names + shown + ([req.metric] if req.metric not in shown else [])
     print("  " + " ".join(f"{c[:14]:>14s}" for c in cols))
     units = res.meta.get("units") or {}
     yu, uu = units.get("output", "m"), units.get("input", "V")
     shown_units = [f"[{metric_unit(c, yu, uu)}]" if c in METRIC_NAMES and metric_unit(c, yu, uu) else "" for c in cols]
     print("  " + " ".join(f"{u:>14s}" for u in shown_units))
-    for row in res.best(args.metric, args.top):
+    for row in res.best(req.metric, req.top):
         print("  " + " ".join(f"{row[c]:14.4g}" for c in cols))
     print("  (every metric of ehsjax.METRIC_NAMES is in the file; step metrics: 10-90% rise, 2% settling band)")
     if res.margins:
@@ -110,9 +141,30 @@ def _report(res, names, args):
         print(f"(every configuration: {sampled_text(s)}, at most {s['interval_max_steps']} solver steps per interval)")
 
 
-def run(args) -> int:
-    # Everything is checked before anything is allocated or compiled: output paths, names,
-    # numbers, sizes, memory, expected time.
+@dataclass(frozen=True)
+class SweepRequest:
+    """Every checked input of `ehsjax sweep`: the loop, horizon and options (`common`), the
+    digital loop (`sampled`, or None), the `grid`, the ranking (`metric`, `top`), the
+    batching (`chunk_size`, the `checkpoint` folder, `resume`), the files (`out`, `plot`),
+    the expected `run_time`, `quiet`."""
+
+    common: CommonInputs
+    sampled: Any
+    grid: ParameterGrid
+    metric: str
+    top: int
+    chunk_size: int
+    checkpoint: Path
+    resume: bool
+    out: str
+    plot: str | None
+    run_time: RunTime
+    quiet: bool
+
+
+def sweep_request(args) -> SweepRequest:
+    """The one reader of `args`: everything checked before anything is allocated or
+    compiled (output paths, names, numbers, sizes, memory, expected time, checkpoint)."""
     if not args.param:
         raise CLIError("give at least one --param name=lo:hi:count")
     check_output_path(args.out, ".npz", "--out")
@@ -120,29 +172,42 @@ def run(args) -> int:
         check_output_path(args.plot, ".png", "--plot")
     if args.metric not in METRIC_NAMES or args.metric == "success":
         raise CLIError(f"--metric must be one of {[m for m in METRIC_NAMES if m != 'success']}; got {args.metric!r}")
-    check_count(args.top, "--top")
-    check_count(args.chunk_size, "--chunk-size")
-    check_seed(args.seed)
+    top = check_count(args.top, "--top")
+    chunk_size = check_count(args.chunk_size, "--chunk-size")
+    seed = check_seed(args.seed)
     t1 = check_t1(args.t1)
-    plant, controller, ref = setup(args)
-    options = options_from(args)
-    options.check(t1)
-    sampled, options = sampled_loop_from(args, plant, controller, ref, t1, options)
-    names, n, make_values = _params(args, plant, controller)
-    check_memory(t1, options, batch=min(args.chunk_size, n), what="--t1", fix="shorten --t1 or lower --chunk-size")
-    check_run_time(args, args.controller, n, t1, "sweep")
-    folder = checkpoint_for(args)
-    params = make_values()
-    res = sweep(plant, controller, params, ref, t1, options=options, chunk_size=args.chunk_size,
-                progress=progress_bar("sweep"), checkpoint=folder, resume=args.resume, sampled=sampled)
-    res.meta["preset"] = args.preset
-    atomic_write(args.out, res.save, ".npz")
-    finish_checkpoint(folder)
-    _report(res, names, args)
-    if args.plot:
+    common = common_request(args, t1)
+    sampled, options = sampled_loop_from(args, common.plant, common.controller, common.reference, t1, common.options)
+    common = dataclasses.replace(common, options=options)
+    values = _parameter_grid(args.param, args.random, seed, args.log, common.plant, common.controller)
+    check_memory(t1, options, batch=min(chunk_size, values.size), what="--t1",
+                 fix="shorten --t1 or lower --chunk-size")
+    run_time = check_run_time(args.yes, common.controller_name, values.size, t1)
+    folder = checkpoint_for(args.out, args.resume)
+    return SweepRequest(common, sampled, values, args.metric, top, chunk_size, folder, bool(args.resume), args.out,
+                        args.plot, run_time, bool(args.quiet))
+
+
+def run(args) -> int:
+    return _execute(sweep_request(args))
+
+
+def _execute(req: SweepRequest) -> int:
+    """Run the checked request: the batched sweep, its file, the ranked table, the heatmap."""
+    c = req.common
+    print_run_time("sweep", req.run_time)
+    start_checkpoint(req.checkpoint, req.resume)
+    params = req.grid.values()
+    res = sweep(c.plant, c.controller, params, c.reference, c.t1, options=c.options, chunk_size=req.chunk_size,
+                progress=progress_bar("sweep"), checkpoint=req.checkpoint, resume=req.resume, sampled=req.sampled)
+    res.meta["preset"] = c.preset
+    atomic_write(req.out, res.save, ".npz")
+    finish_checkpoint(req.checkpoint)
+    _report(res, req)
+    if req.plot:
         from .._study_figures import fig_sweep
 
-        write_figure(args.plot, fig_sweep(res, args.metric))
-        print(f"wrote {args.plot}")
-    print(f"wrote {args.out}")
+        write_figure(req.plot, fig_sweep(res, req.metric))
+        print(f"wrote {req.plot}")
+    print(f"wrote {req.out}")
     return 0

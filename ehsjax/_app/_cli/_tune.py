@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -12,22 +13,31 @@ from ..._batch._generalise import evaluate_generalisation
 from ..._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, default_tune_params, tune
 from ..._batch._tuning_setup import tuned_gains
 from ..._certificate import certify
+from ..._loop._options import Options
+from ..._plant import EHS
 from .._io import check_output_path, write_figure, write_json
 from .._tables import format_evaluation
 from ._common import (
     CLIError,
+    CommonInputs,
     add_common,
     add_solver,
     check_count,
     check_memory,
+    check_parameter_box,
     check_seed,
     check_t1,
+    common_request,
+    loop_inputs,
     options_from,
-    setup,
+    parameter_names,
 )
 from ._grammar import deprecated
 
 HELP = "gradient-based gain tuning through the rollout, against (72)"
+
+# The relative half-width of the generalisation check's perturbed plants (evaluate_generalisation's default).
+GENERALISATION_SPREAD = 0.2
 
 
 def add_arguments(p):
@@ -50,6 +60,10 @@ def add_arguments(p):
     p.add_argument("--tracking-term", default="ise", choices=("ise", "iae", "itae"),
                    help="tracking term of the cost over the steady window (CostWeights.tracking_term)")
     p.add_argument("--no-evaluate", action="store_true", help="skip the held-out / perturbed-plant table")
+    p.add_argument("--perturb", default=None,
+                   help="comma-separated plant parameters the held-out / perturbed-plant table sets to 1 -+ 0.2 "
+                        "times their value, one at a time (default: the plant's uncertain_parameters(), for the EHS "
+                        f"{','.join(EHS().uncertain_parameters())})")
     p.add_argument("--out", required=True, help="FILE.json: the tuned gains (a --gains file) and the history")
     p.add_argument("--plot", default=None, help="PNG of the tuning history")
 
@@ -69,13 +83,30 @@ def _certificate_lines(controller, tuned, plant):
     return {"initial_observer_margin_best_Q": m0, "tuned_observer_margin_best_Q": m1, "all_hold": d1["all_hold"]}
 
 
-def _checked(args):
-    """Everything checked before anything is compiled: output paths, numbers, gain names
-    and their constraints, memory. Returns `(t1, plant, controller, reference, names,
-    options, weights)`."""
-    check_output_path(args.out, ".json", "--out")
-    if args.plot:
-        check_output_path(args.plot, ".png", "--plot")
+@dataclass(frozen=True)
+class TuneRequest:
+    """Every checked input of `ehsjax tune`: the loop, horizon and tuning options
+    (`common`), the gains to tune (`names`), Adam's `steps`, `starts`, `seed` and
+    `learning_rate`, the cost `weights`, the generalisation check (`evaluate`, the plant
+    parameters it `perturbs` or None for the plant's own list, its `evaluate_options`),
+    the files (`out`, `plot`), `quiet`."""
+
+    common: CommonInputs
+    names: tuple[str, ...]
+    steps: int
+    starts: int
+    seed: int
+    learning_rate: float
+    weights: CostWeights
+    evaluate: bool
+    perturbed: tuple[str, ...] | None
+    evaluate_options: Options
+    out: str
+    plot: str | None
+    quiet: bool
+
+
+def _checked_numbers(args) -> None:
     check_count(args.steps, "--steps")
     check_count(args.starts, "--starts")
     check_seed(args.seed)
@@ -86,23 +117,46 @@ def _checked(args):
     for flag, v in weights_given.items():
         if not (math.isfinite(v) and v >= 0):
             raise CLIError(f"{flag} must be a finite number >= 0; got {v!r}")
+
+
+def _perturbed(text, evaluate: bool, plant) -> tuple[str, ...] | None:
+    """The plant parameters of `--perturb` (None: the plant's own list), checked like
+    montecarlo's `--params` (at the generalisation check's +-20%)."""
+    if text is None:
+        return None
+    if not evaluate:
+        raise CLIError("--perturb sets the generalisation check, which --no-evaluate skips: drop one of them")
+    names = parameter_names(text, "--perturb")
+    check_parameter_box(plant, names, GENERALISATION_SPREAD, "--perturb")
+    return names
+
+
+def tune_request(args) -> TuneRequest:
+    """The one reader of `args`: everything checked before anything is compiled (output
+    paths, numbers, gain names and their constraints, memory, the perturbed parameters)."""
+    check_output_path(args.out, ".json", "--out")
+    if args.plot:
+        check_output_path(args.plot, ".png", "--plot")
+    _checked_numbers(args)
     t1 = check_t1(args.t1)
-    plant, controller, ref = setup(args)
-    names = _checked_names(args, plant, controller)
-    options = options_from(args, TUNE_OPTIONS)
-    options.check(t1)
+    loop = loop_inputs(args)
+    names = _checked_names(args.params, loop.plant, loop.controller)
+    common = common_request(args, t1, base=TUNE_OPTIONS, loop=loop)
     # Forward and reverse pass keep about the metric grid of every start (and its cotangent).
-    check_memory(t1, options, batch=2 * args.starts, fix="shorten --t1 or use fewer --starts")
+    check_memory(t1, common.options, batch=2 * args.starts, fix="shorten --t1 or use fewer --starts")
     weights = CostWeights(tracking=1.0, effort=args.w_effort, chattering=args.w_chattering, margin=args.w_margin,
                           tracking_term=args.tracking_term)
-    return t1, plant, controller, ref, names, options, weights
+    evaluate = not args.no_evaluate
+    perturbed = _perturbed(args.perturb, evaluate, loop.plant)
+    return TuneRequest(common, tuple(names), args.steps, args.starts, args.seed, args.learning_rate, weights,
+                       evaluate, perturbed, options_from(args), args.out, args.plot, bool(args.quiet))
 
 
-def _checked_names(args, plant, controller) -> list[str]:
+def _checked_names(params, plant, controller) -> list[str]:
     """The gains of `--params` (or the default ones), each a gain of the controller and
     inside its constraint (the library's `tuned_gains` check, named after the flag)."""
-    names = (list(default_tune_params(controller)) if args.params is None
-             else [n.strip() for n in args.params.split(",") if n.strip()])
+    names = (list(default_tune_params(controller)) if params is None
+             else [n.strip() for n in params.split(",") if n.strip()])
     if not names:
         raise CLIError("--params names no gain to tune")
     if len(set(names)) != len(names):
@@ -123,40 +177,48 @@ def _checked_names(args, plant, controller) -> list[str]:
 
 
 def run(args) -> int:
-    t1, plant, controller, ref, names, options, weights = _checked(args)
-    print(f"ehsjax tune: {args.controller!r} on preset {args.preset!r}, tuning {names}, t1 = {t1:g} s, "
-          f"{args.steps} steps x {args.starts} start(s)")
-    res = tune(plant, controller, names, ref, t1, steps=args.steps, starts=args.starts, seed=args.seed,
-               learning_rate=args.learning_rate, weights=weights, options=options, log=print)
+    return _execute(tune_request(args))
+
+
+def _execute(req: TuneRequest) -> int:
+    """Run the checked request: the tuning, the certificate lines, the generalisation
+    table, the gains file and the figure."""
+    c = req.common
+    names = list(req.names)
+    print(f"ehsjax tune: {c.controller_name!r} on preset {c.preset!r}, tuning {names}, t1 = {c.t1:g} s, "
+          f"{req.steps} steps x {req.starts} start(s)")
+    res = tune(c.plant, c.controller, names, c.reference, c.t1, steps=req.steps, starts=req.starts, seed=req.seed,
+               learning_rate=req.learning_rate, weights=req.weights, options=c.options, log=print)
     if res.meta.get("stopped"):
         print(f"ehsjax tune: error: {res.meta['stopped']}; nothing written (rerun with a smaller --learning-rate)",
               file=sys.stderr)
         return 1
-    tuned = controller.with_gains(res.best_gains)
+    tuned = c.controller.with_gains(res.best_gains)
     print()
     print("tuned gains: " + ", ".join(f"{k} = {v:.6g}" for k, v in res.best_gains.items()))
-    cert = _certificate_lines(controller, tuned, plant) if controller.observer_design() is not None else None
+    cert = _certificate_lines(c.controller, tuned, c.plant) if c.controller.observer_design() is not None else None
     ev = None
-    if not args.no_evaluate:
+    if req.evaluate:
         print("\ngeneralisation (steady RMS error):")
-        ev = evaluate_generalisation(plant, controller, tuned, t1, options=options_from(args))
+        ev = evaluate_generalisation(c.plant, c.controller, tuned, c.t1, spread=GENERALISATION_SPREAD,
+                                     options=req.evaluate_options, perturbed=req.perturbed)
         print(format_evaluation(ev))
     doc = {
-        "controller": args.controller,
-        "preset": args.preset,
+        "controller": c.controller_name,
+        "preset": c.preset,
         "gains": res.best_gains,
         "initial_gains": {n: float(v) for n, v in zip(res.names, res.initial[0], strict=True)},
         "certificate": cert,
         "meta": res.meta,
         "history": {k: np.asarray(v).tolist() for k, v in res.history.items()},
         "evaluation": ev,
-        "usage": f"ehsjax simulate --controller {args.controller} --gains {args.out} --out run.npz",
+        "usage": f"ehsjax simulate --controller {c.controller_name} --gains {req.out} --out run.npz",
     }
-    write_json(args.out, doc)
-    print(f"wrote {args.out} (a gains file: {doc['usage']})")
-    if args.plot:
+    write_json(req.out, doc)
+    print(f"wrote {req.out} (a gains file: {doc['usage']})")
+    if req.plot:
         from .._study_figures import fig_tune_history
 
-        write_figure(args.plot, fig_tune_history(res))
-        print(f"wrote {args.plot}")
+        write_figure(req.plot, fig_tune_history(res))
+        print(f"wrote {req.plot}")
     return 0
