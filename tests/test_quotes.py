@@ -274,6 +274,60 @@ QUOTES += [("docs/digital.md", text, _DG + kept, key, fmt) for text, kept, key, 
 ]]
 
 
+# docs/own-plant.md, the design rule's reasons (benchmarks/design_rule.py)
+DR = "docs/design_rule.json"
+_E2S = lambda v: f"{v:.2e}".replace("e-0", "e-").replace("e+0", "e+")  # noqa: E731
+_S1 = "step1.runs.vlimit_rule."
+_PP = "pid.paper_pid."
+_E1 = lambda v: f"{v:.1e}".replace("e-0", "e-")  # noqa: E731
+
+
+def _d_err(runs):  # how much the step-1 disturbance estimate alone moves the rule's error
+    return abs(runs["rule"]["max_abs_error_steady"] - runs["step1_disturbance_estimate_only"]["max_abs_error_steady"])
+
+
+QUOTES += [("docs/own-plant.md", text, DR, key, fmt) for text, key, fmt in [
+    ("about 2 minutes on a shared 2-core", "total_wall_s", lambda v: f"{v / 60:.0f}"),
+    ("each run one `ej.simulate` call over 4 s", "step1.t1_s", _F0),
+    ("each run one `ej.simulate` call over 4 s", "pid.t1_s", _F0),
+    ("`rtol = atol = 1e-9` on scaled states", "step1.solver.rtol", lambda v: f"{v:.0e}".replace("e-0", "e-")),
+    ("`rtol = atol = 1e-9` on scaled states", "step1.solver.atol", lambda v: f"{v:.0e}".replace("e-0", "e-")),
+    ("without step-1 estimates the loop tracks to 1.03e-4", _S1 + "rule.max_abs_error_steady", _E2S),
+    ("it diverges\n  when the virtual controls are limited to the range itself",
+     "step1.runs.vlimit_range.step1_network_and_disturbance_estimate.result",
+     lambda v: "diverges" if v == 1 else f"result {v}"),
+    ("the rule's\n  limits (three times the range)", "step1.vlimit.rule_over_range",
+     lambda v: "three" if all(abs(x - 3.0) < 1e-12 for x in v) else str(v)),
+    ("it tracks to 9.88e-5 but", _S1 + "step1_network_and_disturbance_estimate.max_abs_error_steady", _E2S),
+    ("2.42e+3 instead of 1.20e+3", _S1 + "step1_network_and_disturbance_estimate.max_abs_u", _E2S),
+    ("2.42e+3 instead of 1.20e+3", _S1 + "rule.max_abs_u", _E2S),
+    ("input range is `+-50`", "step1.input_range", lambda v: f"{v[1]:.0f}"),
+    ("changes the error by 3.4e-9", "step1.runs.vlimit_rule", lambda v: _E1(_d_err(v))),
+    ("= 0.18 w_c` (the largest", "slope.steps.step2.estimate_over_bandwidth", lambda v: f"{v:.2f}"),
+    ("0.164 w_c at step 2, 0.179 w_c at step 3", "slope.steps.step2.max_slope_over_bandwidth", lambda v: f"{v:.3f}"),
+    ("0.164 w_c at step 2, 0.179 w_c at step 3", "slope.steps.step3.max_slope_over_bandwidth", lambda v: f"{v:.3f}"),
+    ("(`Ki = 1e4`, `Kd = 0.01`)", _PP + "gains.Ki", lambda v: f"{v:.0e}".replace("e+0", "e")),
+    ("(`Ki = 1e4`, `Kd = 0.01`)", _PP + "gains.Kd", lambda v: f"{v:g}"),
+    ("raised in steps of 10", _PP + "scan", lambda v: f"{v[1]['Kp'] - v[0]['Kp']:.0f}"),
+    ("Kp = 450\n  tracks at 5.31e-4 m", _PP + "at_kp_450.max_abs_error_steady", _E2S),
+    ("Kp = 450\n  tracks at", _PP + "at_kp_450.tracks", lambda v: "tracks" if v else "does not track"),
+    ("Kp = 520 is the last that tracks", _PP + "onset_Kp.last_tracking", _F0),
+    ("from Kp = 530 the\n  error carries a 153 Hz oscillation", _PP + "onset_Kp.first_not_tracking", _F0),
+    ("from Kp = 530 the\n  error carries a 153 Hz oscillation", _PP + "onset_Kp.first_not_tracking_is_limit_cycle",
+     lambda v: "oscillation" if v else "no limit cycle"),
+    ("from Kp = 530 the\n  error carries a 153 Hz oscillation",
+     _PP + "at_kp_530.oscillation.above_cutoff_peak_frequency_hz", _F0),
+    ("(Kp = 540: 2.61e-3 m)", _PP + "at_kp_540.max_abs_error_steady", _E2S),
+    ("loses stability only at Kp = 1213 (at 152 Hz)", _PP + "linear_limit_Kp", _F0),
+    ("loses stability only at Kp = 1213 (at 152 Hz)", _PP + "linear_limit.crossing_frequency_hz", _F0),
+    ("breaks at 0.44\n  of the linear limit", _PP + "first_not_tracking_over_linear_limit", lambda v: f"{v:.2f}"),
+    ("(Kp = 394, a linear gain margin of\n  3.05)", "pid.rule_pid.gains.Kp", _F0),
+    ("(Kp = 394, a linear gain margin of\n  3.05)", "pid.rule_pid.linear_gain_margin", lambda v: f"{v:.2f}"),
+    ("scaled by 1.3 and oscillates at 1.35", "pid.rule_pid.onset_scale.last_tracking", lambda v: f"{v:g}"),
+    ("scaled by 1.3 and oscillates at 1.35", "pid.rule_pid.onset_scale.first_not_tracking", lambda v: f"{v:g}"),
+    ("content above 20 Hz reaches a\n  tenth", "pid.limit_cycle_criterion", lambda v: v.split()[4]),
+]]
+
 def _value(kept: str, key: str):
     path = ROOT / kept
     if key.startswith("output:"):  # a regex over a notebook's stored cell outputs
