@@ -1,5 +1,6 @@
 """Options shared by the commands: plant, controller, gains, reference, solver, and how results are described;
-the checks every command runs before it computes (inputs, memory, expected time)."""
+the checks every command's request builder runs before anything is computed (inputs, memory, expected time),
+and what every request embeds (`LoopInputs`, `CommonInputs`)."""
 
 from __future__ import annotations
 
