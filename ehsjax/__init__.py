@@ -117,6 +117,7 @@ from ._core._reference import SineSumReference as SineSumReference
 from ._core._reference import paper_reference as paper_reference
 from ._core._reference import check_reference as check_reference
 from ._batch._generalise import HELD_OUT_REFERENCES as HELD_OUT_REFERENCES
+from ._batch._generalise import GENERALISATION_PARAMETERS as GENERALISATION_PARAMETERS
 
 # Sweeps and Monte Carlo: many configurations in one compiled, batched call
 from ._batch._sweep import sweep as sweep
@@ -146,6 +147,7 @@ from ._certificate import margins as margins
 from ._certificate import margins_of as margins_of
 from ._batch._spec import Spec as Spec
 from ._batch._scenario import scenario_certificate as scenario_certificate
+from ._batch._scenario import SCENARIO_PARAMETERS as SCENARIO_PARAMETERS
 from ._batch._scenario import ScenarioCertificate as ScenarioCertificate
 from ._batch._binomial import scenario_sample_size as scenario_sample_size
 from ._batch._binomial import violation_bound as violation_bound

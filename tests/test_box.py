@@ -37,21 +37,51 @@ def test_cli_spread_zero_is_refused_by_both_commands(tmp_path, capsys, argv):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_one_box_builder_and_its_default_lists(loop):
-    from ehsjax._batch._box import default_parameters, parameter_box
-    from ehsjax._batch._generalise import PERTURBED
+def _generalisation_perturbs(monkeypatch, plant, c):
+    # The plants evaluate_generalisation perturbs, read off the batch it hands to sweep
+    # (the simulations before it are replaced by a stand-in: only the list is checked).
+    from types import SimpleNamespace
+
+    from ehsjax._batch import _generalise
+
+    class Seen(Exception):
+        pass
+
+    seen = {}
+    fake = SimpleNamespace(metrics={"rms_error_steady": 1.0}, meta={"steady_window": (0.0, 1.0)})
+    monkeypatch.setattr(_generalise, "simulate", lambda *a, **k: fake)
+
+    def record(plant, controller, params, *a, **k):
+        seen.update(params)
+        raise Seen
+
+    monkeypatch.setattr(_generalise, "sweep", record)
+    with pytest.raises(Seen):
+        _generalise.evaluate_generalisation(plant, c, c, T1)
+    return tuple(seen)
+
+
+def test_one_box_builder_and_one_default_list(loop, monkeypatch):
+    # Every tool that draws or perturbs plants defaults to the plant's own
+    # uncertain_parameters(); the lists of published studies are named constants.
+    from ehsjax._batch._box import parameter_box
+    from ehsjax._batch._falsify import _search_box
     from ehsjax._plant import dc_motor_arm_preset
 
-    plant, _ = loop
-    # Monte Carlo draws the plant's own list; the scenario certificate and the
-    # generalisation check keep their published lists on the EHS models.
-    assert tuple(parameter_box(plant, 0.2)) == plant.uncertain_parameters() == tuple(ehsjax.MC_PARAMETERS)
-    assert _scenario.default_scenario_parameters(plant) == _scenario.SCENARIO_PARAMETERS
-    assert default_parameters(plant, PERTURBED) == PERTURBED
+    plant, c = loop
     arm = dc_motor_arm_preset()
-    assert not set(_scenario.SCENARIO_PARAMETERS) <= set(arm.parameter_names())
-    assert _scenario.default_scenario_parameters(arm) == default_parameters(arm, PERTURBED) == tuple(
-        arm.uncertain_parameters())
+    arm_c = ehsjax.make_controller("rule-pid", arm)
+    for p, ctrl in ((plant, c), (arm, arm_c)):
+        own = tuple(p.uncertain_parameters())
+        assert tuple(parameter_box(p, 0.2)) == own
+        box = _scenario.check_scenario_inputs(p, ctrl, SPEC, 0.1, 0.1, None, 0, None, 0.2, None)[-1]
+        assert tuple(box) == own
+        assert tuple(_search_box(p, None, None, None, 0.2)) == own
+        assert _generalisation_perturbs(monkeypatch, p, ctrl) == own
+    assert plant.uncertain_parameters() == tuple(ehsjax.MC_PARAMETERS)
+    assert set(ehsjax.SCENARIO_PARAMETERS) != set(ehsjax.MC_PARAMETERS)  # the published lists differ
+    box = _scenario.check_scenario_inputs(plant, c, SPEC, 0.1, 0.1, None, 0, ehsjax.SCENARIO_PARAMETERS, 0.2, None)[-1]
+    assert tuple(box) == ehsjax.SCENARIO_PARAMETERS
     box = parameter_box(plant, 0.2, ("m", "b1"), {"b1": (40.0, 60.0)})
     assert box == {"m": pytest.approx((0.327 * 0.8, 0.327 * 1.2)), "b1": (40.0, 60.0)}
     for names, over, word in [(("m", "m"), None, "repeated"), ((), None, "at least one"),

@@ -12,7 +12,6 @@ from helpers import SCENARIO_T1 as T1
 from helpers import strict_loads
 
 import ehsjax
-from ehsjax._batch import _scenario
 
 
 def test_falsifier_finds_a_margin_no_better_than_random(loop):
@@ -57,4 +56,4 @@ def test_falsifier_box_given_needs_no_spread(loop):
 
     plant, _ = loop
     assert _search_box(plant, None, {"m": (0.3, 0.4)}, None, 0.2) == {"m": (0.3, 0.4)}
-    assert set(_search_box(plant, None, None, None, 0.2)) == set(_scenario.SCENARIO_PARAMETERS)
+    assert set(_search_box(plant, None, None, None, 0.2)) == set(plant.uncertain_parameters())

@@ -11,12 +11,11 @@ from .._core._validate import check_spread
 from ._params import resolve, validate_values
 
 
-def default_parameters(plant, preferred=None) -> tuple[str, ...]:
-    """The parameters drawn when none are named: `preferred` where the plant has every
-    one of them (a study's own list on the EHS models, kept so its published numbers
-    can be run again), else the plant's `uncertain_parameters()`."""
-    if preferred is not None and set(preferred) <= set(plant.parameter_names()):
-        return tuple(preferred)
+def default_parameters(plant) -> tuple[str, ...]:
+    """The parameters drawn when none are named, by every tool (Monte Carlo, scenario
+    certificates, falsification, robust tuning, the generalisation check): the plant's
+    own `uncertain_parameters()`. A study that used another list names it explicitly
+    (`ehsjax.SCENARIO_PARAMETERS`, `ehsjax.GENERALISATION_PARAMETERS`), so its numbers can be run again."""
     return tuple(plant.uncertain_parameters())
 
 

@@ -43,7 +43,7 @@ from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
 from ._box import box_addresses, parameter_box
 from ._params import configure, random_samples
-from ._scenario import ScenarioCertificate, default_scenario_parameters
+from ._scenario import ScenarioCertificate
 from ._spec import FAILED_MARGIN, Spec
 from ._sweep import sweep
 
@@ -173,7 +173,7 @@ def falsify(plant, controller, spec: Spec, box: dict | None = None, *, init=None
     - `plant`, `controller`, `spec`: as for `scenario_certificate`.
     - `box`: `name -> (lo, hi)` of plant parameters; default: the certificate's box
       when `init` is a `ScenarioCertificate`, else `+-spread` around `plant` on
-      `params` (default `SCENARIO_PARAMETERS`).
+      `params` (default: the plant's `uncertain_parameters()`).
     - `init`: starting points: a `ScenarioCertificate` (its `starts` worst samples),
       an array `(starts, P)` in the box's order, or None (`starts` uniform points,
       `seed`).
@@ -260,12 +260,12 @@ def _check_target(spec, target) -> tuple[str, ...]:
 
 def _search_box(plant, init, box, params, spread) -> dict:
     """The box searched: `box` (checked), else the certificate's given as `init`, else
-    `+-spread` around the plant on `params` (default `SCENARIO_PARAMETERS` on the EHS)."""
+    `+-spread` around the plant on `params` (default: its `uncertain_parameters()`)."""
     if box is not None:
         return parameter_box(plant, names=list(box), box=box)
     if isinstance(init, ScenarioCertificate):
         return dict(init.box)
-    return parameter_box(plant, spread, default_scenario_parameters(plant) if params is None else params)
+    return parameter_box(plant, spread, params)
 
 
 def _descent_step(loop: _Loop, spec, targets, lo, hi, learning_rate):

@@ -18,10 +18,9 @@ HELD_OUT_REFERENCES = (
     {"offset": 0.2, "sines": [{"amplitude": 0.15, "frequency_hz": 0.6, "phase": 0.5}]},
 )
 """Sum-of-sines references (as `SineSumReference.from_dict` input) never seen in tuning, used to test generalisation."""
-PERTURBED = ("m", "beta", "Ct", "b1", "b2", "Fext")
-"""Plant parameters `evaluate_generalisation` perturbs one at a time on the EHS models (the
-list of the published tuning tables, kept so they can be run again); another plant
-perturbs its `uncertain_parameters()`."""
+GENERALISATION_PARAMETERS = ("m", "beta", "Ct", "b1", "b2", "Fext")
+"""The EHS parameters the published tuning tables perturbed, kept so they can be run
+again: pass it as `perturbed`. The default is the plant's `uncertain_parameters()`."""
 
 
 def _held_out_for(plant) -> tuple[dict, ...]:
@@ -47,14 +46,14 @@ def evaluate_generalisation(plant, before, after, t1: float, *, spread: float = 
     """Steady RMS error of the `before` and `after` controllers on the training
     reference, on held-out references, and on plants with each parameter of
     `perturbed` at `1 -+ spread` times its value (vmapped, one compiled call per
-    controller). Defaults: `HELD_OUT_REFERENCES` and `PERTURBED` for the EHS; for
-    another plant, variations of its own reference (half the amplitude at 1.6x the
-    frequency, 0.6x at 0.6x, both) and its `uncertain_parameters()`."""
+    controller). Defaults: `HELD_OUT_REFERENCES` for the EHS, for another plant
+    variations of its own reference (half the amplitude at 1.6x the frequency, 0.6x
+    at 0.6x, both); `perturbed`: the plant's `uncertain_parameters()`."""
     spread = check_spread(spread)
     if references is None:
         references = _held_out_for(plant)
     if perturbed is None:
-        perturbed = default_parameters(plant, PERTURBED)
+        perturbed = default_parameters(plant)
     rows = []
 
     def row(kind, label, b, a):

@@ -20,12 +20,14 @@ import numpy as np
 from .._core._result import Result
 from .._core._validate import check_integer, check_spread
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon
+from .._plant._ehs import UNCERTAIN_PARAMETERS
 from ._box import parameter_box
 from ._params import random_samples
 from ._sweep import SweepResult, sweep
 
-MC_PARAMETERS = ("m", "beta", "Ct", "b1", "b2", "Fext", "V10", "V20")
-"""Plant parameters `montecarlo` draws by default: mass, bulk modulus, leakage, friction, load, dead volumes."""
+MC_PARAMETERS = UNCERTAIN_PARAMETERS
+"""The EHS's `uncertain_parameters()` (mass, bulk modulus, leakage, friction, load, dead
+volumes): what `montecarlo` and every other tool draws on the EHS when no list is named."""
 QUANTILES = (0.0, 0.05, 0.5, 0.95, 1.0)
 TABLE_METRICS = ("max_abs_error_steady", "rms_error_steady")
 

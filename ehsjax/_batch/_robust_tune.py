@@ -35,10 +35,10 @@ from .._loop._continuous import rollout
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
 from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
-from ._box import box_addresses
+from ._box import box_addresses, parameter_box
 from ._falsify import surrogate_margins
 from ._params import configure, random_samples
-from ._scenario import SCENARIO_PARAMETERS, scenario_box, scenario_certificate
+from ._scenario import scenario_certificate
 from ._spec import Spec
 from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, check_weights
 from ._tuning_setup import (
@@ -147,7 +147,7 @@ def _margins72(controller, plant):
 
 
 def tune_robust(plant, controller, spec: Spec, params=DEFAULT_PARAMS, *, train_samples: int = 8,
-                plant_params=SCENARIO_PARAMETERS, spread: float = 0.2, box: dict | None = None, seed: int = 0,
+                plant_params=None, spread: float = 0.2, box: dict | None = None, seed: int = 0,
                 aggregate: str = "mean", temperature: float = 0.1, steps: int = 10, learning_rate: float = 0.05,
                 weights: CostWeights = CostWeights(), spec_weight: float = 10.0, spec_target: float = 0.1,
                 reference=None, t1: float = 2.0, options: Options = TUNE_OPTIONS, certify_samples: int | None = 32,
@@ -160,7 +160,8 @@ def tune_robust(plant, controller, spec: Spec, params=DEFAULT_PARAMS, *, train_s
     - `plant`, `controller`, `spec`, `params`: the nominal plant, the design, the
       spec, the gains to tune (default `ehsjax.DEFAULT_TUNE_PARAMS`).
     - `train_samples`, `plant_params`, `spread`, `box`, `seed`: the training plants,
-      `ehsjax.random_samples` in the box (as `scenario_certificate` builds it).
+      `ehsjax.random_samples` in the box (as `scenario_certificate` builds it;
+      `plant_params` default: the plant's `uncertain_parameters()`).
     - `aggregate`: `mean` of the per-plant cost, or `worst`: the soft maximum
       `temperature * log(mean exp(J_i / temperature))` (`-> max J_i` as the
       temperature falls).
@@ -226,7 +227,7 @@ def _checked_problem(plant, controller, spec, params, reference, t1, options, ce
     s["spec_target"] = check_real("spec_target", s["spec_target"], lo=0.0, hi=1.0, hi_open=True)
     check_weights(s["weights"])
     gains = tuned_gains(plant, controller, params)
-    train_box = scenario_box(plant, s["plant_params"], s["spread"], s["box"])
+    train_box = parameter_box(plant, s["spread"], s["plant_params"], s["box"])
     p_addr = box_addresses(plant, controller, train_box)
     options.check(t1)
     certify_options.check(t1)

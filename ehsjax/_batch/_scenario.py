@@ -39,15 +39,15 @@ from .._core._validate import check_integer, check_probability
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon
 from .._plant._base import plant_reference
 from ._binomial import scenario_sample_size, statement, violation_lower_bound
-from ._box import box_addresses, default_parameters, parameter_box
+from ._box import box_addresses, parameter_box
 from ._params import random_samples
 from ._spec import FAILED_MARGIN, Spec
 from ._sweep import sweep
 
 SCENARIO_PARAMETERS = ("m", "b1", "beta", "kt", "Ct", "Fext")
-"""Plant parameters a scenario certificate draws by default on the EHS models (mass, friction,
-bulk modulus, valve gain, leakage, load): the list of the published certificates, kept so
-they can be run again; another plant draws its `uncertain_parameters()`."""
+"""The EHS parameters the published scenario certificates drew (mass, friction, bulk
+modulus, valve gain, leakage, load), kept so they can be run again: pass it as `params`.
+The default of every tool is the plant's `uncertain_parameters()`."""
 
 
 # ---- the certificate ------------------------------------------------------------------
@@ -155,12 +155,6 @@ def _record(i, params, margins, smallest, metrics, result) -> dict:
     }
 
 
-def default_scenario_parameters(plant) -> tuple[str, ...]:
-    """`SCENARIO_PARAMETERS` where the plant has them all (the EHS models), else the
-    plant's `uncertain_parameters()`."""
-    return default_parameters(plant, SCENARIO_PARAMETERS)
-
-
 def check_scenario_inputs(plant, controller, spec, epsilon, beta, n_samples, seed, params, spread, box):
     """Every static check of `scenario_certificate`, before anything runs;
     returns `(epsilon, beta, n_samples, seed, box)`."""
@@ -171,7 +165,7 @@ def check_scenario_inputs(plant, controller, spec, epsilon, beta, n_samples, see
     n_samples = scenario_sample_size(epsilon, beta) if n_samples is None else check_integer(
         "n_samples", n_samples, minimum=1)
     seed = check_integer("seed", seed)
-    box = parameter_box(plant, spread, default_scenario_parameters(plant) if params is None else params, box)
+    box = parameter_box(plant, spread, params, box)
     box_addresses(plant, controller, box)
     return epsilon, beta, n_samples, seed, box
 
@@ -185,8 +179,8 @@ def scenario_certificate(plant, controller, spec: Spec, *, n_samples: int | None
     **Arguments:**
 
     - `plant`: the nominal plant; the box is `+-spread` (relative, in (0, 1)) around
-      its values of `params` (default `SCENARIO_PARAMETERS` on the EHS models, else
-      the plant's `uncertain_parameters()`), with `box = {name: (lo, hi)}` overrides
+      its values of `params` (default: the plant's `uncertain_parameters()`; the
+      published EHS certificates used `ehsjax.SCENARIO_PARAMETERS`), with `box = {name: (lo, hi)}` overrides
       (`ehsjax._batch._box.parameter_box`).
     - `controller`: the fixed design (it keeps its nominal model: a sampled plant is
       a mismatched plant, as in `ehsjax.montecarlo`).
@@ -254,9 +248,3 @@ def _meta(sweep_meta, n, spread, box, reference) -> dict:
         failed_margin=FAILED_MARGIN,
     )
     return meta
-
-
-def scenario_box(plant, params=None, spread: float = 0.2, box=None) -> dict[str, tuple[float, float]]:
-    """The box of `check_scenario_inputs` (`parameter_box`, default names
-    `default_scenario_parameters`), in the argument order `tune_robust` calls it with."""
-    return parameter_box(plant, spread, default_scenario_parameters(plant) if params is None else params, box)

@@ -17,6 +17,8 @@ from ._base import AbstractPlant
 # in the wrong unit, e.g. 1e-12), and the overshoot `diverged` lets the piston make.
 MIN_STROKE = 1e-3
 DIVERGENCE_MARGIN = 0.1
+UNCERTAIN_PARAMETERS = ("m", "beta", "Ct", "b1", "b2", "Fext", "V10", "V20")
+"""`EHS.uncertain_parameters()`: the default list of every tool that draws or perturbs plants."""
 
 # The paper's symbol names, in the order of Section 5, with units.
 EHS_PARAMETERS: dict[str, str] = {
@@ -288,7 +290,7 @@ class EHS(AbstractPlant):
     def uncertain_parameters(self) -> tuple[str, ...]:
         """Mass, bulk modulus, leakage, friction, load and dead volumes: the parameters
         of a servo cylinder that vary from unit to unit and with the oil."""
-        return ("m", "beta", "Ct", "b1", "b2", "Fext", "V10", "V20")
+        return UNCERTAIN_PARAMETERS
 
     def replace(self, **params) -> EHS:
         """A copy with some parameters changed (validated like the constructor)."""
