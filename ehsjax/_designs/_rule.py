@@ -30,7 +30,7 @@ REFERENCE_RATIO = 5.0  # bandwidth / (2 pi f_max of the reference), at least
 PID_PHASE_MARGIN_DEG = 60.0
 PID_MAX_LEAD_DEG = 60.0
 PID_INTEGRAL_DECADE = 10.0  # Ti * crossover
-PID_GAIN_MARGIN = 3.0  # see `design`: the EHS PID breaks into a limit cycle at 0.44 of the linearised limit (docs/design_rule.json)
+PID_GAIN_MARGIN = 3.0  # see `design`: the EHS PID breaks at 0.44 of its linearised limit (docs/design_rule.json)
 
 
 def _ranges(plant, x_range, u_range):
