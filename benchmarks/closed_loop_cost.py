@@ -414,7 +414,7 @@ def _numba_proposed(nb, pp, c, S):
 
     @nb.njit(inline="always")
     def ssqrt(dp, lam):
-        return dp * (dp * dp + lam * lam) ** (-0.25)
+        return dp / math.sqrt(math.sqrt(dp * dp + lam * lam))  # the package's form, no pow
 
     @nb.njit
     def core(t, z, d, dz):
@@ -466,8 +466,8 @@ def _numba_proposed(nb, pp, c, S):
                 s[k] = vin[k] - chi[k - 1]
                 cd = cdot[k - 1]
             zz[k] = s[k] - zeta[k]
-            numer = -drift[k] + cd - kap[k] * s[k] - eta[k] * zz[k] * (zz[k] * zz[k] + zeps[k] * zeps[k]) ** (
-                0.5 * (iota - 1.0))
+            numer = -drift[k] + cd - kap[k] * s[k] - eta[k] * zz[k] * math.exp(
+                0.5 * (iota - 1.0) * math.log(zz[k] * zz[k] + zeps[k] * zeps[k]))  # the package's form, no pow
             if k > 0:
                 numer -= g[k - 1] * s[k - 1]
             if k < 2:

@@ -1,21 +1,29 @@
 """Cost of a gradient through the rollout against a forward rollout.
 
-    python benchmarks/gradient.py [--batch 4] [--t1 1.0] [--controller proposed-revised] --json OUT
+    python benchmarks/gradient.py [--batch 4] [--t1 1.0] [--controller proposed-revised]
+        [--checkpoints default,4000,16000] [--repeat 1] --json OUT
 
 Times (compile apart from run) the forward cost and the forward+gradient of the
 tuning cost with respect to kappa1..3, omega2..3, gamma2..3, vmapped over a batch of
 gain sets; reports the ratio, the peak resident memory of the process, and the
 agreement of the gradient with central finite differences (relative sensitivities).
+
+`--checkpoints` compares the reverse pass's checkpoint counts of
+`diffrax.RecursiveCheckpointAdjoint` (`default`: diffrax's own choice from the step
+budget) in one process: each setting's gradient is compiled once, then the settings
+are timed in turn `--repeat` times (CPU and wall seconds; the order alternates
+between repeats), with XLA's own estimate of each compiled gradient's temporary memory.
 """
 
 import argparse
 import resource
 import time
 
+import diffrax
 import jax
 import jax.numpy as jnp
 import numpy as np
-from _common import check_json_path, emit
+from _common import check_json_path, emit, machine_record
 
 import ehsjax as ej
 import ehsjax.lowlevel as lowlevel
@@ -27,8 +35,12 @@ def main():
     ap.add_argument("--t1", type=float, default=1.0)
     ap.add_argument("--controller", default="proposed-revised")
     ap.add_argument("--json", default=None)
+    ap.add_argument("--checkpoints", default="default")
+    ap.add_argument("--repeat", type=int, default=1)
     a = ap.parse_args()
+    settings = [None if x == "default" else int(x) for x in a.checkpoints.split(",")]
     check_json_path(a.json)
+    machine = machine_record()
     plant = ej.ehs_preset("paper")
     c = ej.make_controller(a.controller, plant)
     names = list(ej.DEFAULT_TUNE_PARAMS)
@@ -40,9 +52,10 @@ def main():
     rng = np.random.default_rng(0)
     vs = jnp.asarray(np.asarray(v0) * rng.uniform(0.9, 1.1, size=(a.batch, len(names))))
 
-    def cost(v):
+    def cost(v, checkpoints=None):
         opts = ej.Options(bounds=ej.Bounds(enabled=False))
-        tr, *_ = lowlevel.rollout_terms(plant, c, spec, v, ref, a.t1, ts, opts, (a.t1 / 2, a.t1))
+        adjoint = diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints)
+        tr, *_ = lowlevel.rollout_terms(plant, c, spec, v, ref, a.t1, ts, opts, (a.t1 / 2, a.t1), adjoint=adjoint)
         return jnp.log(tr)
 
     fwd = jax.jit(jax.vmap(cost))
@@ -81,8 +94,48 @@ def main():
         "max_abs_sensitivity_diff": float(np.max(np.abs(sens_ad - sens_fd))),
         "all_finite": bool(np.all(np.isfinite(np.asarray(gr)))),
         "device": str(jax.devices()[0]),
+        "machine": machine,
     }
+    if settings != [None]:
+        out["checkpoints"] = _checkpoint_rows(cost, vs, settings, a.repeat, fwd)
     emit(out, a.json)
+
+
+def _checkpoint_rows(cost, vs, settings, repeat, fwd):
+    """Per checkpoint setting: compile, XLA's temporary memory, CPU/wall seconds of the
+    forward+gradient (median over `repeat`, the order alternating), and the gradient's
+    largest relative difference from the first setting's."""
+    fns, rows = {}, []
+    for k in settings:
+        f = jax.jit(jax.vmap(jax.value_and_grad(lambda v, k=k: cost(v, k))))
+        t0 = time.perf_counter()
+        compiled = f.lower(vs).compile()
+        mem = compiled.memory_analysis()
+        fns[k] = compiled
+        rows.append({"checkpoints": "default" if k is None else k, "compile_s": time.perf_counter() - t0,
+                     "temp_bytes": None if mem is None else int(mem.temp_size_in_bytes), "cpu_s": [], "wall_s": [],
+                     "forward_cpu_s": []})
+        jax.block_until_ready(compiled(vs))
+    ref = None
+    for r in range(repeat):
+        order = list(range(len(settings)))[:: 1 if r % 2 == 0 else -1]
+        for i in order:
+            c0, w0 = time.process_time(), time.perf_counter()
+            val, gr = jax.block_until_ready(fns[settings[i]](vs))
+            rows[i]["cpu_s"].append(time.process_time() - c0)
+            rows[i]["wall_s"].append(time.perf_counter() - w0)
+            c0 = time.process_time()
+            jax.block_until_ready(fwd(vs))
+            rows[i]["forward_cpu_s"].append(time.process_time() - c0)
+            g = np.asarray(gr)
+            ref = g if ref is None and i == 0 else ref
+            if i == 0 or ref is None:
+                continue
+            rows[i]["max_rel_diff_from_first"] = float(np.max(np.abs(g - ref) / np.maximum(np.abs(ref), 1e-300)))
+    for row in rows:
+        row["median_cpu_s"] = float(np.median(row["cpu_s"]))
+        row["grad_over_forward_cpu"] = float(np.median(np.asarray(row["cpu_s"]) / np.asarray(row["forward_cpu_s"])))
+    return rows
 
 
 if __name__ == "__main__":

@@ -44,12 +44,12 @@ PAPER_REFERENCE = {"offset": 0.25, "sines": [{"amplitude": 0.2, "frequency_hz": 
 # ---- the two smooth stand-ins (as in the ehsjax core) -----------------------------------
 def odd_power(z: float, iota: float, eps: float) -> float:
     """`sign(z)|z|^iota`, regularised: `z (z^2 + eps^2)^((iota - 1)/2)`."""
-    return z * (z * z + eps * eps) ** (0.5 * (iota - 1.0))
+    return z * math.exp(0.5 * (iota - 1.0) * math.log(z * z + eps * eps))
 
 
 def signed_sqrt(dp: float, dp_lam: float) -> float:
     """`sign(dp) sqrt|dp|` with a laminar region: `dp (dp^2 + dp_lam^2)^(-1/4)`."""
-    return dp * (dp * dp + dp_lam * dp_lam) ** (-0.25)
+    return dp / math.sqrt(math.sqrt(dp * dp + dp_lam * dp_lam))
 
 
 # ---- reference --------------------------------------------------------------------

@@ -17,9 +17,44 @@ TUNED = "docs/tuned_proposed_revised.json"
 NB01 = "notebooks/01_reproduce_paper.ipynb"
 INNER = "docs/inner_steps.json"
 CLC = "docs/closed_loop_cost.json"
+RHS = "docs/rhs_cost.json"
+GCK = "docs/gradient_checkpoints.json"
 
 # (document, quoted text, kept file, key, formatting of the file's value -> the quoted number)
 QUOTES = [
+    ("docs/benchmarks.md", "element on this CPU, against 16.1 ns", RHS, "ns_per_f64_element.exp(a log x)", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "25.0 ns per f64", RHS, "ns_per_f64_element.pow", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "10.1 ns for `log`", RHS, "ns_per_f64_element.log", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "4.0 ns for `exp`", RHS, "ns_per_f64_element.exp", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "1.1 ns for a multiplication", RHS, "ns_per_f64_element.multiply", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "had 8 of them per evaluation", RHS, "rows.batch_64.pow.power_ops", lambda v: f"{v}"),
+    ("docs/benchmarks.md", "| general `pow` (before) | 1.21 | 0.492 |", RHS, "rows.batch_1.pow.cpu_us_per_config_eval",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| general `pow` (before) | 1.21 | 0.492 |", RHS, "rows.batch_64.pow.cpu_us_per_config_eval",
+     lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "| the package's forms | 1.12 | 0.375 |", RHS, "rows.batch_1.package.cpu_us_per_config_eval",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| the package's forms | 1.12 | 0.375 |", RHS,
+     "rows.batch_64.package.cpu_us_per_config_eval", lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "(ratio 0.762)", RHS, "rows.batch_64.package_over_pow", lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "[`rhs_cost.json`](rhs_cost.json) (run at a load average\nof 1.8)", RHS,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| default | 2.97 | 4.11 | 0.7 MB |", GCK, "checkpoints.0.median_cpu_s", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| default | 2.97 | 4.11 | 0.7 MB |", GCK, "checkpoints.0.grad_over_forward_cpu",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| default | 2.97 | 4.11 | 0.7 MB |", GCK, "checkpoints.0.temp_bytes", lambda v: f"{v / 1e6:.1f}"),
+    ("docs/benchmarks.md", "| 8 000 | 4.05 | 5.53 | 4.5 MB |", GCK, "checkpoints.1.median_cpu_s", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| 8 000 | 4.05 | 5.53 | 4.5 MB |", GCK, "checkpoints.1.grad_over_forward_cpu",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| 8 000 | 4.05 | 5.53 | 4.5 MB |", GCK, "checkpoints.1.temp_bytes", lambda v: f"{v / 1e6:.1f}"),
+    ("docs/benchmarks.md", "| 16 000 | 2.43 | 3.75 | 9.0 MB |", GCK, "checkpoints.2.median_cpu_s", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| 16 000 | 2.43 | 3.75 | 9.0 MB |", GCK, "checkpoints.2.grad_over_forward_cpu",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| 16 000 | 2.43 | 3.75 | 9.0 MB |", GCK, "checkpoints.2.temp_bytes", lambda v: f"{v / 1e6:.1f}"),
+    ("docs/benchmarks.md", "(8 000: 2.62 to 4.33 s)", GCK, "checkpoints.1.cpu_s.2", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "(8 000: 2.62 to 4.33 s)", GCK, "checkpoints.1.cpu_s.1", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "the 7 gains, a load average of 1.4 at the start", GCK,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "(ratios 0.674 and 0.572)", CLC,
      "table.0.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", "(ratios 0.674 and 0.572)", CLC,

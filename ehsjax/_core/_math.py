@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from fractions import Fraction
 
+import jax
 import jax.numpy as jnp
 
 from ._validate import is_integer
@@ -24,9 +25,11 @@ def odd_power(z, iota, eps):
 
     Implemented as `z * (z**2 + eps**2) ** ((iota - 1) / 2)`: exact up to a relative
     error of `(1 - iota)/2 * (eps/z)**2` for `|z| >> eps`, linear with slope
-    `eps**(iota - 1)` at zero (finite), odd, smooth.
+    `eps**(iota - 1)` at zero (finite), odd, smooth. The power of the positive
+    `z**2 + eps**2` is taken as `exp(a log(.))`, which on the CPU costs two thirds of
+    the general `pow` (within a few ulps of it).
     """
-    return z * (z * z + eps * eps) ** (0.5 * (iota - 1.0))
+    return z * jnp.exp((0.5 * (iota - 1.0)) * jnp.log(z * z + eps * eps))
 
 
 def signed_sqrt(dp, dp_lam):
@@ -35,7 +38,7 @@ def signed_sqrt(dp, dp_lam):
     `dp * (dp**2 + dp_lam**2) ** (-1/4)`: relative error `(dp_lam/dp)**2 / 4` for
     `|dp| >> dp_lam`, slope `1/sqrt(dp_lam)` at zero (a laminar orifice), smooth.
     """
-    return dp * (dp * dp + dp_lam * dp_lam) ** (-0.25)
+    return dp * jax.lax.rsqrt(jnp.sqrt(dp * dp + dp_lam * dp_lam))  # (.)^(-1/4) without `pow`
 
 
 def check_iota(p: int, q: int) -> Fraction:

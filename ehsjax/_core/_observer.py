@@ -9,18 +9,21 @@ import jax.numpy as jnp
 from jaxtyping import Array, Float
 
 
+def _delta_powers(delta, n: int):
+    """`(delta, delta^2, ..., delta^n)` by multiplication (integer powers: no `pow`, whose
+    general routine costs about six multiplications per element on the CPU)."""
+    return jnp.stack([delta**k for k in range(1, n + 1)])
+
+
 def observer_gains(l_coeff, delta, sigma):
     """`l_k(delta) / sigma` with `l_k = l_coeff_k delta^k` (Section 5: `(3, 3, 1)`)."""
-    n = l_coeff.shape[0]
-    powers = jnp.arange(1, n + 1, dtype=jnp.float64)
-    return l_coeff * delta**powers / sigma
+    return l_coeff * _delta_powers(delta, l_coeff.shape[0]) / sigma
 
 
 def observer_matrix(l_coeff, delta, sigma, g_bar):
     """`A` of (25): first column `-l_k(delta)`, superdiagonal `sigma g_k`."""
     n = l_coeff.shape[0]
-    powers = jnp.arange(1, n + 1, dtype=jnp.float64)
-    l = l_coeff * delta**powers
+    l = l_coeff * _delta_powers(delta, n)
     A = jnp.zeros((n, n), dtype=jnp.float64).at[:, 0].set(-l)
     return A + jnp.diag(sigma * g_bar, k=1)
 
