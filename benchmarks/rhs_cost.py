@@ -3,19 +3,23 @@
     python benchmarks/rhs_cost.py [--controller proposed-revised] [--repeat 5] --json OUT
 
 The right-hand side of `proposed-revised` on preset `paper` (the scaled, flat field
-that `simulate` integrates) is evaluated in a `lax.fori_loop` of 2 000 evaluations,
-for one configuration and vmapped over 64, in two forms of the same mathematics:
+that `simulate` integrates) is evaluated in a `lax.fori_loop` (20 000 evaluations; 2 000 of the batch),
+for one configuration (as `simulate` calls it) and vmapped over 64 (as `sweep`
+does), in four forms of the same mathematics:
 
-- `package`: the package as it is (the regularised odd power `z (z^2 + eps^2)^a`
+- `package`: the package as it is: the regularised odd power `z (z^2 + eps^2)^a`
   as `z exp(a log(z^2 + eps^2))`, the orifice's `dp (dp^2 + lam^2)^(-1/4)` as
-  `dp rsqrt(sqrt(.))`, the observer's `delta^k` by multiplication);
-- `pow`: the same three written with the general `pow` (`x ** a`), patched in.
+  `dp rsqrt(sqrt(.))`, the observer's `delta^k` by multiplication, and the field
+  evaluated as a vmapped batch of one state;
+- `pow`: the same three written with the general `pow` (`x ** a`), patched in;
+- `scalar`: the field evaluated on the bare state (no batch axis), patched in;
+- `before`: both patches (the package before these two changes).
 
-Both are compiled in this process and timed in turn (`--repeat` rounds, the order
-alternating; CPU seconds of the process), with the count of `power` operations
-and of fused kernels in each compiled field, and the largest relative difference
-between the two fields' values at the states visited. A micro-benchmark of
-`pow`, `exp`, `log` and a multiplication on f64[64] gives the cost per element.
+The forms are compiled in this process and timed in turn (`--repeat` rounds, the
+order alternating; CPU seconds of the process), with the count of `power`
+operations and of fused kernels in each compiled field, and the largest relative
+difference between the forms' values. A micro-benchmark of `pow`, `exp`, `log` and
+a multiplication on f64[64] gives the cost per element.
 """
 
 from __future__ import annotations
@@ -34,7 +38,7 @@ from ehsjax._core import _filter, _math, _observer
 from ehsjax._loop import _continuous, _state
 from ehsjax._plant import _ehs
 
-N_EVAL = 2000
+N_EVAL = {1: 20000, 64: 2000}  # evaluations per timing, by batch size
 BATCH = 64
 
 
@@ -55,6 +59,10 @@ def _pow_forms():
             (_observer, "_delta_powers"): delta_powers}
 
 
+SCALAR = {(_continuous, "_as_batch_of_one"): lambda f: f}
+"""The field on the bare state: no batch axis."""
+
+
 def _loop(controller_name):
     plant = ej.ehs_preset("paper")
     ctrl = ej.make_controller(controller_name, plant)
@@ -66,12 +74,16 @@ def _loop(controller_name):
 
 
 def _compiled(field, z0, args, batch):
-    """`(evaluate N_EVAL times, one evaluation)` compiled, with the op counts of the latter."""
-    zs = jnp.tile(z0[None], (batch, 1)) * (1.0 + 0.01 * jnp.arange(batch)[:, None] / batch)
-    one = jax.vmap(lambda z: field(0.3, z, args))
+    """`(evaluate N_EVAL times, one evaluation, its input, op counts)`, compiled: the bare
+    state for one configuration, a vmapped batch otherwise."""
+    if batch == 1:
+        zs, one = z0, (lambda z: field(0.3, z, args))
+    else:
+        zs = jnp.tile(z0[None], (batch, 1)) * (1.0 + 0.01 * jnp.arange(batch)[:, None] / batch)
+        one = jax.vmap(lambda z: field(0.3, z, args))
 
     def many(zs):
-        return jax.lax.fori_loop(0, N_EVAL, lambda i, zs: zs + 1e-9 * one(zs), zs)
+        return jax.lax.fori_loop(0, N_EVAL[batch], lambda i, zs: zs + 1e-9 * one(zs), zs)
 
     hlo = jax.jit(one).lower(zs).compile().as_text()
     counts = {"power_ops": len(re.findall(r" power\(", hlo)),
@@ -80,10 +92,10 @@ def _compiled(field, z0, args, batch):
 
 
 def _build(forms, controller_name, batch):
-    """Compile the field with `forms` patched in (None: the package as it is)."""
-    saved = {key: getattr(*key) for key in (forms or {})}
+    """Compile the field with `forms` patched in (empty: the package as it is)."""
+    saved = {key: getattr(*key) for key in forms}
     try:
-        for (mod, name), fn in (forms or {}).items():
+        for (mod, name), fn in forms.items():
             setattr(mod, name, fn)
         field, z0, args = _loop(controller_name)
         return _compiled(field, z0, args, batch)
@@ -131,17 +143,20 @@ def main():
     machine = machine_record()
     rows = {}
     for batch in (1, BATCH):
-        builds = {"package": _build(None, a.controller, batch), "pow": _build(_pow_forms(), a.controller, batch)}
+        forms = {"package": {}, "pow": _pow_forms(), "scalar": SCALAR, "before": {**_pow_forms(), **SCALAR}}
+        builds = {k: _build(f, a.controller, batch) for k, f in forms.items()}
         vals = {k: np.asarray(b[1](b[2])) for k, b in builds.items()}
         cpu = _time_rounds(builds, a.repeat)
-        rows[f"batch_{batch}"] = {k: {**builds[k][3], "cpu_s": cpu[k],
-                                      "cpu_us_per_config_eval": float(np.median(cpu[k])) / N_EVAL / batch * 1e6}
-                                  for k in builds}
-        rows[f"batch_{batch}"]["max_rel_diff"] = float(np.max(np.abs(vals["package"] - vals["pow"])
-                                                              / np.maximum(np.abs(vals["pow"]), 1e-300)))
-        rows[f"batch_{batch}"]["package_over_pow"] = (rows[f"batch_{batch}"]["package"]["cpu_us_per_config_eval"]
-                                                      / rows[f"batch_{batch}"]["pow"]["cpu_us_per_config_eval"])
-    out = {"controller": a.controller, "preset": "paper", "evaluations_per_timing": N_EVAL, "repeat": a.repeat,
+        row = {k: {**builds[k][3], "cpu_s": cpu[k],
+                   "cpu_us_per_config_eval": float(np.median(cpu[k])) / N_EVAL[batch] / batch * 1e6} for k in builds}
+        row["max_rel_diff_from_before"] = {k: float(np.max(np.abs(vals[k] - vals["before"])
+                                                          / np.maximum(np.abs(vals["before"]), 1e-300)))
+                                           for k in builds}
+        row["over_before"] = {k: row[k]["cpu_us_per_config_eval"] / row["before"]["cpu_us_per_config_eval"]
+                              for k in builds}
+        rows[f"batch_{batch}"] = row
+    out = {"controller": a.controller, "preset": "paper",
+           "evaluations_per_timing": {str(k): v for k, v in N_EVAL.items()}, "repeat": a.repeat,
            "statistic": "median of the rounds; cpu = process_time (all threads)", "rows": rows,
            "ns_per_f64_element": _elementwise(a.repeat), "machine": machine}
     emit(out, a.json)
