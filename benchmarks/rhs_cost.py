@@ -9,11 +9,11 @@ does), in four forms of the same mathematics:
 
 - `package`: the package as it is: the regularised odd power `z (z^2 + eps^2)^a`
   as `z exp(a log(z^2 + eps^2))`, the orifice's `dp (dp^2 + lam^2)^(-1/4)` as
-  `dp rsqrt(sqrt(.))`, the observer's `delta^k` by multiplication, and the field
-  evaluated as a vmapped batch of one state;
+  `dp rsqrt(sqrt(.))`, the observer's `delta^k` by multiplication;
 - `pow`: the same three written with the general `pow` (`x ** a`), patched in;
-- `scalar`: the field evaluated on the bare state (no batch axis), patched in;
-- `before`: both patches (the package before these two changes).
+- `batch of one`: the package's field evaluated as a vmapped batch of one state
+  (not in the package: see `docs/benchmarks.md`);
+- `pow, batch of one`: both.
 
 The forms are compiled in this process and timed in turn (`--repeat` rounds, the
 order alternating; CPU seconds of the process), with the count of `power`
@@ -59,8 +59,23 @@ def _pow_forms():
             (_observer, "_delta_powers"): delta_powers}
 
 
-SCALAR = {(_continuous, "_as_batch_of_one"): lambda f: f}
-"""The field on the bare state: no batch axis."""
+def _as_batch_of_one(f):
+    """`f(t, z, args)` evaluated as a vmapped batch of one `z`."""
+
+    def batched(t, z, args):
+        return jax.vmap(lambda zz: f(t, zz, args))(z[None])[0]
+
+    return batched
+
+
+def _batch_of_one_terms(pack):
+    field, error_and_u, state = _SCALED_TERMS(pack)
+    return _as_batch_of_one(field), _as_batch_of_one(error_and_u), state
+
+
+_SCALED_TERMS = _continuous._scaled_terms
+BATCH_OF_ONE = {(_continuous, "_scaled_terms"): _batch_of_one_terms}
+"""The field evaluated as a vmapped batch of one state."""
 
 
 def _loop(controller_name):
@@ -143,17 +158,16 @@ def main():
     machine = machine_record()
     rows = {}
     for batch in (1, BATCH):
-        forms = {"package": {}, "pow": _pow_forms(), "scalar": SCALAR, "before": {**_pow_forms(), **SCALAR}}
+        forms = {"package": {}, "pow": _pow_forms(), "batch of one": BATCH_OF_ONE,
+                 "pow, batch of one": {**_pow_forms(), **BATCH_OF_ONE}}
         builds = {k: _build(f, a.controller, batch) for k, f in forms.items()}
         vals = {k: np.asarray(b[1](b[2])) for k, b in builds.items()}
         cpu = _time_rounds(builds, a.repeat)
         row = {k: {**builds[k][3], "cpu_s": cpu[k],
                    "cpu_us_per_config_eval": float(np.median(cpu[k])) / N_EVAL[batch] / batch * 1e6} for k in builds}
-        row["max_rel_diff_from_before"] = {k: float(np.max(np.abs(vals[k] - vals["before"])
-                                                          / np.maximum(np.abs(vals["before"]), 1e-300)))
-                                           for k in builds}
-        row["over_before"] = {k: row[k]["cpu_us_per_config_eval"] / row["before"]["cpu_us_per_config_eval"]
-                              for k in builds}
+        row["max_rel_diff_from_pow"] = {k: float(np.max(np.abs(vals[k] - vals["pow"])
+                                                       / np.maximum(np.abs(vals["pow"]), 1e-300))) for k in builds}
+        row["over_pow"] = {k: row[k]["cpu_us_per_config_eval"] / row["pow"]["cpu_us_per_config_eval"] for k in builds}
         rows[f"batch_{batch}"] = row
     out = {"controller": a.controller, "preset": "paper",
            "evaluations_per_timing": {str(k): v for k, v in N_EVAL.items()}, "repeat": a.repeat,

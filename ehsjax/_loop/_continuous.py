@@ -65,19 +65,6 @@ def _error_and_u(t, y, args):
     return jnp.stack([e, u])
 
 
-def _as_batch_of_one(f):
-    """`f(t, z, args)` evaluated as a vmapped batch of one `z`. XLA's CPU compiler fuses the
-    loop's many scalar operations into fewer kernels when they have a batch axis: 18 fused
-    kernels per evaluation of `proposed-revised`'s field instead of 31, and about a third
-    less time for one configuration; under `vmap` (sweeps) it changes nothing
-    (`benchmarks/rhs_cost.py`, `docs/rhs_cost.json`)."""
-
-    def batched(t, z, args):
-        return jax.vmap(lambda zz: f(t, zz, args))(z[None])[0]
-
-    return batched
-
-
 def _scaled_terms(pack: Packing):
     """The vector field, the `(e, u)` output and the flat state in the coordinates `z = y / S`."""
 
@@ -93,7 +80,7 @@ def _scaled_terms(pack: Packing):
     def state(t, z, args):
         return z * args[3]
 
-    return _as_batch_of_one(field), _as_batch_of_one(error_and_u), state
+    return field, error_and_u, state
 
 
 def _divergence_event(bounds, p: int):
