@@ -19,11 +19,18 @@ INNER = "docs/inner_steps.json"
 CLC = "docs/closed_loop_cost.json"
 PEER = "compiled peer: numbalsoda LSODA, rtol 1e-8 on y / S (one configuration)"
 CLC_OLD = "docs/closed_loop_cost_before_rhs.json"  # the same table before the cheaper right-hand side
-RHS = "docs/rhs_cost.json"
+RHS = "docs/rhs_cost_ab.json"  # the A/B run of the four forms (an earlier version of rhs_cost.py)
+RHS_NOW = "docs/rhs_cost.json"
 GCK = "docs/gradient_checkpoints.json"
 
 # (document, quoted text, kept file, key, formatting of the file's value -> the quoted number)
 QUOTES = [
+    ("docs/benchmarks.md", "the odd power 25.2 ns per element", RHS_NOW, "ns_per_f64_element.odd power, pow", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "with `pow` against 16.3 ns as `exp(a log)`", RHS_NOW, "ns_per_f64_element.odd power, exp(a log)", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "the orifice's power 25.3 against", RHS_NOW, "ns_per_f64_element.orifice, pow", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "9.3 ns as `rsqrt(sqrt)`", RHS_NOW, "ns_per_f64_element.orifice, rsqrt(sqrt)", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "`delta^(1, 2, 3)` 26.2 against 1.3 ns", RHS_NOW, "ns_per_f64_element.delta^(1,2,3), pow", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "`delta^(1, 2, 3)` 26.2 against 1.3 ns", RHS_NOW, "ns_per_f64_element.delta^(1,2,3), products", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "1.95 us over 1 s (49 870 evaluations in 0.0974 s)",
      CLC, f"table.0.rows.{PEER}.nfev",
      lambda v: f"{v:,}".replace(",", " ")),
@@ -92,7 +99,7 @@ QUOTES = [
     ("docs/benchmarks.md", "the package's powers take 0.772x the time", RHS, "rows.batch_64.over_pow.package",
      lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", "(1.17x here)", RHS, "rows.batch_1.over_pow.package", lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", "[`rhs_cost.json`](rhs_cost.json) (run at a load average\nof 0.9)", RHS,
+    ("docs/benchmarks.md", "[`rhs_cost_ab.json`](rhs_cost_ab.json) (run at a load average\nof 0.9)", RHS,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "| default | 2.97 | 4.11 | 0.7 MB |", GCK, "checkpoints.0.median_cpu_s", lambda v: f"{v:.2f}"),
     ("docs/benchmarks.md", "| default | 2.97 | 4.11 | 0.7 MB |", GCK, "checkpoints.0.grad_over_forward_cpu",
