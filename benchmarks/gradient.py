@@ -105,7 +105,7 @@ def _checkpoint_rows(cost, vs, settings, repeat, fwd):
     """Per checkpoint setting: compile, XLA's temporary memory, CPU/wall seconds of the
     forward+gradient (median over `repeat`, the order alternating), and the gradient's
     largest relative difference from the first setting's."""
-    fns, rows = {}, []
+    fns, rows, ref = {}, [], None
     for k in settings:
         f = jax.jit(jax.vmap(jax.value_and_grad(lambda v, k=k: cost(v, k))))
         t0 = time.perf_counter()
@@ -116,7 +116,6 @@ def _checkpoint_rows(cost, vs, settings, repeat, fwd):
                      "temp_bytes": None if mem is None else int(mem.temp_size_in_bytes), "cpu_s": [], "wall_s": [],
                      "forward_cpu_s": []})
         jax.block_until_ready(compiled(vs))
-    ref = None
     for r in range(repeat):
         order = list(range(len(settings)))[:: 1 if r % 2 == 0 else -1]
         for i in order:
@@ -128,10 +127,10 @@ def _checkpoint_rows(cost, vs, settings, repeat, fwd):
             jax.block_until_ready(fwd(vs))
             rows[i]["forward_cpu_s"].append(time.process_time() - c0)
             g = np.asarray(gr)
-            ref = g if ref is None and i == 0 else ref
-            if i == 0 or ref is None:
-                continue
-            rows[i]["max_rel_diff_from_first"] = float(np.max(np.abs(g - ref) / np.maximum(np.abs(ref), 1e-300)))
+            if i == 0:
+                ref = g
+            elif ref is not None:
+                rows[i]["max_rel_diff_from_first"] = float(np.max(np.abs(g - ref) / np.maximum(np.abs(ref), 1e-300)))
     for row in rows:
         row["median_cpu_s"] = float(np.median(row["cpu_s"]))
         row["grad_over_forward_cpu"] = float(np.median(np.asarray(row["cpu_s"]) / np.asarray(row["forward_cpu_s"])))

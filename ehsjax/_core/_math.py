@@ -26,8 +26,9 @@ def odd_power(z, iota, eps):
     Implemented as `z * (z**2 + eps**2) ** ((iota - 1) / 2)`: exact up to a relative
     error of `(1 - iota)/2 * (eps/z)**2` for `|z| >> eps`, linear with slope
     `eps**(iota - 1)` at zero (finite), odd, smooth. The power of the positive
-    `z**2 + eps**2` is taken as `exp(a log(.))`, which on the CPU costs two thirds of
-    the general `pow` (within a few ulps of it).
+    `z**2 + eps**2` is taken as `exp(a log(.))`: 16.3 against 25.2 ns per f64 element
+    for the general `pow` on the CPU (`benchmarks/rhs_cost.py`); the loop's field came
+    out bit-equal in both forms (`docs/rhs_cost_ab.json`).
     """
     return z * jnp.exp((0.5 * (iota - 1.0)) * jnp.log(z * z + eps * eps))
 

@@ -10,8 +10,8 @@ from jaxtyping import Array, Float
 
 
 def _delta_powers(delta, n: int):
-    """`(delta, delta^2, ..., delta^n)` by multiplication (integer powers: no `pow`, whose
-    general routine costs about six multiplications per element on the CPU)."""
+    """`(delta, delta^2, ..., delta^n)` by multiplication (integer powers, no general `pow`:
+    1.3 against 26.2 ns per f64 element on the CPU, `benchmarks/rhs_cost.py`)."""
     return jnp.stack([delta**k for k in range(1, n + 1)])
 
 
