@@ -22,6 +22,9 @@ CLC_OLD = "docs/closed_loop_cost_before_rhs.json"  # the same table before the c
 RHS = "docs/rhs_cost_ab.json"  # the A/B run of the four forms (an earlier version of rhs_cost.py)
 RHS_NOW = "docs/rhs_cost.json"
 GCK = "docs/gradient_checkpoints.json"
+RCP = "docs/recompute.json"
+_RF = "recomputation.forms."
+_RC = "cost.forms."
 
 # (document, quoted text, kept file, key, formatting of the file's value -> the quoted number)
 QUOTES = [
@@ -230,6 +233,43 @@ QUOTES += [
 
 
 # docs/example-plants.md: every number of its table and its text against docs/example_plants.json
+def _e(v):
+    return f"{v:.1e}" if v < 1e-3 else f"{v:.3f}"
+
+
+QUOTES += [
+    ("docs/benchmarks.md", "[`recompute.json`](recompute.json) (load average 0.8 at", RCP,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7.0e-05 |", RCP,
+     _RF + "as is.steps", lambda v: f"{v:,}".replace(",", " ")),
+] + [
+    ("docs/benchmarks.md", row, RCP, f"{_RF}{form}.gradients.{k}.max_rel_error_vs_fd", _e)
+    for form, row in [("as is", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7.0e-05 |"),
+                      ("batch of one", "| batch of one | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
+                      ("batch of one + barriers", "| batch of one, barriers | 1 822 | 0.110 | 0.821 | 3.7e-04 |")]
+    for k in ("default", "20", "4096")
+] + [
+    ("docs/benchmarks.md", "| batch of one | 1 822 | 0.110 | 0.821 | 3.7e-04 |", RCP, _RF + "batch of one.steps",
+     lambda v: f"{v:,}".replace(",", " ")),
+    ("docs/benchmarks.md", "(d/dKd is -0.0831 with the default checkpoints", RCP,
+     _RF + "batch of one.gradients.default.gradient.2", lambda v: f"{v:.4f}"),
+    ("docs/benchmarks.md", "-0.0134 with 20, against\n-0.0749 from central", RCP,
+     _RF + "batch of one.gradients.20.gradient.2", lambda v: f"{v:.4f}"),
+    ("docs/benchmarks.md", "-0.0134 with 20, against\n-0.0749 from central", RCP,
+     _RF + "batch of one.central_differences.2", lambda v: f"{v:.4f}"),
+    ("docs/benchmarks.md", "one forward run 0.250 s as\nit is", RCP, _RC + "as is.forward_cpu_s", lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "and 0.196 s as a batch of one", RCP, _RC + "batch of one.forward_cpu_s",
+     lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "the reverse gradient 1.78 against 1.69 s", RCP, _RC + "as is.gradient_cpu_s",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "the reverse gradient 1.78 against 1.69 s", RCP, _RC + "batch of one.gradient_cpu_s",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "a batch of 16 0.0830 against 0.0808 s", RCP, _RC + "as is.batched_per_config_cpu_s",
+     lambda v: f"{v:.4f}"),
+    ("docs/benchmarks.md", "a batch of 16 0.0830 against 0.0808 s", RCP, _RC + "batch of one.batched_per_config_cpu_s",
+     lambda v: f"{v:.4f}"),
+]
+
 EXP = "docs/example_plants.json"
 _G3 = lambda v: f"{v:.3g}"  # noqa: E731
 _F0 = lambda v: f"{v:.0f}"  # noqa: E731
