@@ -7,7 +7,7 @@ Reverse mode through an adaptive `diffrax.diffeqsolve` (`RecursiveCheckpointAdjo
 stores some steps and recomputes the others from them in the backward pass. The
 adaptive step-size controller turns the last bit of a state into an accept or reject
 decision, so the gradient is that of the forward run only when the recomputed steps
-are bit-equal to the forward ones. The script checks this for three forms of the same
+are bit-equal to the forward ones. The script checks this for four forms of the same
 field (`step_cost.flat_loop`, public names only):
 
 - `as is`: the flat scaled field on the bare state (rank-0 scalars);
@@ -15,7 +15,9 @@ field (`step_cost.flat_loop`, public names only):
   kernels for one configuration, see `rhs_cost.py`);
 - `batch of one + barriers`: the same behind `jax.lax.optimization_barrier` on its
   inputs and output, so that XLA cannot fuse it differently into the different
-  programs (the forward solve, the value-and-gradient solve, the recomputation).
+  programs (the forward solve, the value-and-gradient solve, the recomputation);
+- `batch of one, JVP as is`: the batch of one, with a custom JVP that differentiates
+  the field as it is (so that only undifferentiated evaluations take the batch form).
 
 Part 1, PID on preset `paper` over 0.5 s (Dopri8, PID step-size control at
 rtol = atol = 1e-11 on the scaled states, max_steps 525 000 as `simulate` sets for
@@ -45,22 +47,40 @@ from _common import SWEPT, check_json_path, emit, machine_record, make_loop, sam
 from step_cost import flat_loop
 
 
+# Each form maps the field `f(t, z, v)` (`v`: the gains) to another of the same signature.
 def _batch_of_one(field):
-    return lambda t, z: jax.vmap(lambda zz: field(t, zz))(z[None])[0]
+    return lambda t, z, v: jax.vmap(lambda zz: field(t, zz, v))(z[None])[0]
 
 
 def _with_barriers(field):
-    def fenced(t, z):
+    def fenced(t, z, v):
         t, z = jax.lax.optimization_barrier((t, z))
-        return jax.lax.optimization_barrier(field(t, z))
+        return jax.lax.optimization_barrier(field(t, z, v))
 
     return fenced
+
+
+def _batch_of_one_undifferentiated(field):
+    """The batch of one where it is not differentiated; its derivatives (a custom JVP)
+    those of the field as it is."""
+    fast = _batch_of_one(field)
+
+    @jax.custom_jvp
+    def g(t, z, v):
+        return fast(t, z, v)
+
+    @g.defjvp
+    def g_jvp(primals, tangents):
+        return jax.jvp(field, primals, tangents)
+
+    return g
 
 
 FORMS = {
     "as is": lambda f: f,
     "batch of one": _batch_of_one,
     "batch of one + barriers": lambda f: _with_barriers(_batch_of_one(f)),
+    "batch of one, JVP as is": _batch_of_one_undifferentiated,
 }
 
 
@@ -79,12 +99,15 @@ def _cost_fn(loop, names, t1, rtol, form, max_steps, checkpoints=None):
     ts = jnp.linspace(0.0, t1, int(round(t1 / 5e-4)) + 1)
     steady = ts >= t1 / 2
 
+    def field(t, z, v):  # the gains as an explicit argument (a custom JVP cannot close over them)
+        return flat_loop(plant, _with_traced_gains(controller, names, v), reference)[1](t, z)
+
+    f = FORMS[form](field)
+
     def cost(v):
-        c = _with_traced_gains(controller, names, v)
-        z0, field, e_and_u, _ = flat_loop(plant, c, reference)
-        f = FORMS[form](field)
+        z0, _, e_and_u, _ = flat_loop(plant, _with_traced_gains(controller, names, v), reference)
         sol = diffrax.diffeqsolve(
-            diffrax.ODETerm(lambda t, z, args: f(t, z)), diffrax.Dopri8(), 0.0, t1, 1e-7, z0,
+            diffrax.ODETerm(f), diffrax.Dopri8(), 0.0, t1, 1e-7, z0, args=v,
             saveat=diffrax.SaveAt(ts=ts, fn=lambda t, z, args: e_and_u(t, z)),
             stepsize_controller=diffrax.PIDController(rtol=rtol, atol=rtol), max_steps=max_steps, throw=False,
             adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=checkpoints))

@@ -238,7 +238,7 @@ def _e(v):
 
 
 QUOTES += [
-    ("docs/benchmarks.md", "[`recompute.json`](recompute.json) (load average 0.8 at", RCP,
+    ("docs/benchmarks.md", "[`recompute.json`](recompute.json) (load average 0.9 at", RCP,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7.0e-05 |", RCP,
      _RF + "as is.steps", lambda v: f"{v:,}".replace(",", " ")),
@@ -246,7 +246,8 @@ QUOTES += [
     ("docs/benchmarks.md", row, RCP, f"{_RF}{form}.gradients.{k}.max_rel_error_vs_fd", _e)
     for form, row in [("as is", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7.0e-05 |"),
                       ("batch of one", "| batch of one | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
-                      ("batch of one + barriers", "| batch of one, barriers | 1 822 | 0.110 | 0.821 | 3.7e-04 |")]
+                      ("batch of one + barriers", "| batch of one, barriers | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
+                      ("batch of one, JVP as is", "| batch of one, JVP as it is | 1 822 | 0.110 | 0.821 | 3.7e-04 |")]
     for k in ("default", "20", "4096")
 ] + [
     ("docs/benchmarks.md", "| batch of one | 1 822 | 0.110 | 0.821 | 3.7e-04 |", RCP, _RF + "batch of one.steps",
@@ -257,16 +258,16 @@ QUOTES += [
      _RF + "batch of one.gradients.20.gradient.2", lambda v: f"{v:.4f}"),
     ("docs/benchmarks.md", "-0.0134 with 20, against\n-0.0749 from central", RCP,
      _RF + "batch of one.central_differences.2", lambda v: f"{v:.4f}"),
-    ("docs/benchmarks.md", "one forward run 0.250 s as\nit is", RCP, _RC + "as is.forward_cpu_s", lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", "and 0.196 s as a batch of one", RCP, _RC + "batch of one.forward_cpu_s",
+    ("docs/benchmarks.md", "one forward run 0.248 s as\nit is", RCP, _RC + "as is.forward_cpu_s", lambda v: f"{v:.3f}"),
+    ("docs/benchmarks.md", "and 0.194 s as a batch of one", RCP, _RC + "batch of one.forward_cpu_s",
      lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", "the reverse gradient 1.78 against 1.69 s", RCP, _RC + "as is.gradient_cpu_s",
+    ("docs/benchmarks.md", "the reverse gradient 1.76 against 1.50 s", RCP, _RC + "as is.gradient_cpu_s",
      lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", "the reverse gradient 1.78 against 1.69 s", RCP, _RC + "batch of one.gradient_cpu_s",
+    ("docs/benchmarks.md", "the reverse gradient 1.76 against 1.50 s", RCP, _RC + "batch of one.gradient_cpu_s",
      lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", "a batch of 16 0.0830 against 0.0808 s", RCP, _RC + "as is.batched_per_config_cpu_s",
+    ("docs/benchmarks.md", "a batch of 16 0.0816 against 0.0795 s", RCP, _RC + "as is.batched_per_config_cpu_s",
      lambda v: f"{v:.4f}"),
-    ("docs/benchmarks.md", "a batch of 16 0.0830 against 0.0808 s", RCP, _RC + "batch of one.batched_per_config_cpu_s",
+    ("docs/benchmarks.md", "a batch of 16 0.0816 against 0.0795 s", RCP, _RC + "batch of one.batched_per_config_cpu_s",
      lambda v: f"{v:.4f}"),
 ]
 
