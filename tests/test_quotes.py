@@ -23,6 +23,7 @@ RHS = "docs/rhs_cost_ab.json"  # the A/B run of the four forms (an earlier versi
 RHS_NOW = "docs/rhs_cost.json"
 GCK = "docs/gradient_checkpoints.json"
 RCP = "docs/recompute.json"
+MGR = "docs/metric_grid.json"
 _RF = "recomputation.forms."
 _RC = "cost.forms."
 
@@ -269,6 +270,33 @@ QUOTES += [
      lambda v: f"{v:.4f}"),
     ("docs/benchmarks.md", "a batch of 16 0.0816 against 0.0795 s", RCP, _RC + "batch of one.batched_per_config_cpu_s",
      lambda v: f"{v:.4f}"),
+]
+
+def _mg(h, dt, key):
+    return f"horizons.{h}.rows.{dt}.{key}"
+
+
+QUOTES += [
+    ("docs/benchmarks.md", "[`metric_grid.json`](metric_grid.json) (load average 0.6", MGR,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+] + [
+    ("docs/benchmarks.md", row, MGR, _mg(h, dt, "cpu_s_per_config"), fmt)
+    for dt, row in [("1e-04", "| 1e-4 s (the default) | 0.0843 | 0.211 |"), ("2e-04", "| 2e-4 s | 0.0824 | 0.207 |"),
+                    ("5e-04", "| 5e-4 s | 0.0820 | 0.204 |"), ("1e-03", "| 1e-3 s | 0.0817 | 0.205 |")]
+    for h, fmt in [(0, lambda v: f"{v:.4f}"), (1, lambda v: f"{v:.3f}")]
+] + [
+    ("docs/benchmarks.md", "saves 3.1 % (1 s) and 2.8 % (2 s)", MGR, _mg(0, "1e-03", "over_finest_cpu"),
+     lambda v: f"{100 * (1 - v):.1f}"),
+    ("docs/benchmarks.md", "saves 3.1 % (1 s) and 2.8 % (2 s)", MGR, _mg(1, "1e-03", "over_finest_cpu"),
+     lambda v: f"{100 * (1 - v):.1f}"),
+    ("docs/benchmarks.md", "(7 466 per configuration over 1 s, median)", MGR, _mg(0, "1e-03", "median_steps"),
+     lambda v: f"{v:,.0f}".replace(",", " ")),
+    ("docs/benchmarks.md", "by at\nmost 4.9e-04 (relative)", MGR,
+     _mg(0, "1e-03", "max_rel_difference_vs_finest.rms_error_steady"), lambda v: f"{v:.1e}"),
+    ("docs/benchmarks.md", "steady maximum error by\n8.8e-06 over 1 s (1.8e-03 over 2 s)", MGR,
+     _mg(0, "1e-03", "max_rel_difference_vs_finest.max_abs_error_steady"), lambda v: f"{v:.1e}"),
+    ("docs/benchmarks.md", "steady maximum error by\n8.8e-06 over 1 s (1.8e-03 over 2 s)", MGR,
+     _mg(1, "1e-03", "max_rel_difference_vs_finest.max_abs_error_steady"), lambda v: f"{v:.1e}"),
 ]
 
 EXP = "docs/example_plants.json"
