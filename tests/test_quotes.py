@@ -272,6 +272,13 @@ QUOTES += [
      lambda v: f"{v:.4f}"),
 ]
 
+QUOTES += [
+    ("docs/own-plant.md", "gave gradients 11 % off with the\ndefault checkpoints and 82 % off with 20", RCP,
+     _RF + "batch of one.gradients.default.max_rel_error_vs_fd", lambda v: f"{100 * v:.0f}"),
+    ("docs/own-plant.md", "gave gradients 11 % off with the\ndefault checkpoints and 82 % off with 20", RCP,
+     _RF + "batch of one.gradients.20.max_rel_error_vs_fd", lambda v: f"{100 * v:.0f}"),
+]
+
 def _mg(h, dt, key):
     return f"horizons.{h}.rows.{dt}.{key}"
 
