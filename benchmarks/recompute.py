@@ -7,7 +7,7 @@ Reverse mode through an adaptive `diffrax.diffeqsolve` (`RecursiveCheckpointAdjo
 stores some steps and recomputes the others from them in the backward pass. The
 adaptive step-size controller turns the last bit of a state into an accept or reject
 decision, so the gradient is that of the forward run only when the recomputed steps
-are bit-equal to the forward ones. The script checks this for four forms of the same
+are bit-equal to the forward ones. The script checks this for six forms of the same
 field (`step_cost.flat_loop`, public names only):
 
 - `as is`: the flat scaled field on the bare state (rank-0 scalars);
@@ -17,7 +17,11 @@ field (`step_cost.flat_loop`, public names only):
   inputs and output, so that XLA cannot fuse it differently into the different
   programs (the forward solve, the value-and-gradient solve, the recomputation);
 - `batch of one, JVP as is`: the batch of one, with a custom JVP that differentiates
-  the field as it is (so that only undifferentiated evaluations take the batch form).
+  the field as it is (so that only undifferentiated evaluations take the batch form);
+- `batch of one, tanh through exp` and `as is, tanh through exp`: both forms with
+  `jax.numpy.tanh` (the plant's friction `b2 tanh(b3 v)`) written as
+  `1 - 2 / (exp(2x) + 1)` while they are traced: which operation's bits change
+  between the programs.
 
 Part 1, PID on preset `paper` over 0.5 s (Dopri8, PID step-size control at
 rtol = atol = 1e-11 on the scaled states, max_steps 525 000 as `simulate` sets for
@@ -36,6 +40,7 @@ device, for each form, best of `--repeat` interleaved rounds.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import time
 
 import diffrax
@@ -81,7 +86,30 @@ FORMS = {
     "batch of one": _batch_of_one,
     "batch of one + barriers": lambda f: _with_barriers(_batch_of_one(f)),
     "batch of one, JVP as is": _batch_of_one_undifferentiated,
+    "batch of one, tanh through exp": _batch_of_one,
+    "as is, tanh through exp": lambda f: f,
 }
+TANH_THROUGH_EXP = ("batch of one, tanh through exp", "as is, tanh through exp")
+
+
+def _tanh_through_exp(x):
+    """`tanh x = 1 - 2 / (exp(2x) + 1)`; beyond |x| = 20 it is +-1 to the last bit."""
+    return 1.0 - 2.0 / (jnp.exp(2.0 * jnp.clip(x, -20.0, 20.0)) + 1.0)
+
+
+@contextlib.contextmanager
+def _traced_as(form):
+    """While `form`'s functions are traced: for the forms that ask for it, `jax.numpy.tanh`
+    (the plant's friction `b2 tanh(b3 v)` looks it up then) written through `exp`."""
+    if form not in TANH_THROUGH_EXP:
+        yield
+        return
+    saved = jnp.tanh
+    jnp.tanh = _tanh_through_exp
+    try:
+        yield
+    finally:
+        jnp.tanh = saved
 
 
 def _with_traced_gains(controller, names, v):
@@ -125,31 +153,38 @@ def part1(checkpoint_settings):
     names, t1 = SWEPT["pid"], 0.5
     rows = {}
     for form in FORMS:
-        cost, controller = _cost_fn("pid", names, t1, 1e-11, form, 525_000)
-        v = _scalar_gains(controller, names)
-        forward = jax.jit(cost)
-        value, steps = forward(v)
-        fd = []
-        for i in range(len(names)):
-            h = 1e-4 * abs(float(v[i]))
-            dv = jnp.zeros_like(v).at[i].set(h)
-            fd.append(float((forward(v + dv)[0] - forward(v - dv)[0]) / (2 * h)))
-        fd = np.array(fd)
-        grads = {}
-        for k in checkpoint_settings:
-            ck = None if k == "default" else int(k)
-            ck_cost, _ = _cost_fn("pid", names, t1, 1e-11, form, 525_000, ck)
-            (val_in_grad, _), g = jax.jit(jax.value_and_grad(ck_cost, has_aux=True))(v)
-            g = np.asarray(g)
-            grads[k] = {"gradient": g.tolist(), "value": float(val_in_grad),
-                        "max_rel_error_vs_fd": float(np.max(np.abs(g - fd) / np.abs(fd)))}
-        rows[form] = {"value_forward": float(value), "steps": int(steps), "central_differences": fd.tolist(),
-                      "value_in_value_and_grad_equal_bits": all(grads[k]["value"] == float(value) for k in grads),
-                      "gradients": grads}
+        with _traced_as(form):
+            rows[form] = _part1_form(form, names, t1, checkpoint_settings)
         log_rows(form, rows[form])
     return {"loop": "pid", "preset": "paper", "t1": t1, "gains": names,
             "solver": "dopri8, PIDController rtol = atol = 1e-11 on scaled states, max_steps 525000",
             "cost": "log(mean e^2 over [t1/2, t1]) on a 5e-4 s grid", "forms": rows}
+
+
+def _part1_form(form, names, t1, checkpoint_settings):
+    """One form's row of part 1: the forward value and steps, central differences, and the gradient and its
+    value at each checkpoint setting."""
+    cost, controller = _cost_fn("pid", names, t1, 1e-11, form, 525_000)
+    v = _scalar_gains(controller, names)
+    forward = jax.jit(cost)
+    value, steps = forward(v)
+    fd = []
+    for i in range(len(names)):
+        h = 1e-4 * abs(float(v[i]))
+        dv = jnp.zeros_like(v).at[i].set(h)
+        fd.append(float((forward(v + dv)[0] - forward(v - dv)[0]) / (2 * h)))
+    fd = np.array(fd)
+    grads = {}
+    for k in checkpoint_settings:
+        ck = None if k == "default" else int(k)
+        ck_cost, _ = _cost_fn("pid", names, t1, 1e-11, form, 525_000, ck)
+        (val_in_grad, _), g = jax.jit(jax.value_and_grad(ck_cost, has_aux=True))(v)
+        g = np.asarray(g)
+        grads[k] = {"gradient": g.tolist(), "value": float(val_in_grad),
+                    "max_rel_error_vs_fd": float(np.max(np.abs(g - fd) / np.abs(fd)))}
+    return {"value_forward": float(value), "steps": int(steps), "central_differences": fd.tolist(),
+            "value_in_value_and_grad_equal_bits": all(grads[k]["value"] == float(value) for k in grads),
+            "gradients": grads}
 
 
 def log_rows(form, row):
@@ -172,7 +207,8 @@ def part2(repeat, batch):
         grad = jax.jit(jax.grad(lambda v, cost=cost: cost(v)[0]))
         batched = jax.jit(jax.vmap(lambda v, cost=cost: cost(v)[0]))
         t = time.perf_counter()
-        jax.block_until_ready((single(v), grad(v), batched(vb)))
+        with _traced_as(form):  # compiled here; the timed calls below reuse the compiled code
+            jax.block_until_ready((single(v), grad(v), batched(vb)))
         print(f"{form}: compiled and first calls in {time.perf_counter() - t:.1f} s", flush=True)
         fns[form] = [(single, v, 1), (grad, v, 1), (batched, vb, batch)]
     cpu = {form: [[], [], []] for form in fns}

@@ -238,44 +238,49 @@ def _e(v):
     return f"{v:.1e}" if v < 1e-3 else f"{v:.3f}"
 
 
+_RCP_ROWS = [("as is", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7.0e-05 |"),
+             ("batch of one", "| batch of one | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
+             ("batch of one + barriers", "| batch of one, barriers | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
+             ("batch of one, JVP as is", "| batch of one, JVP as it is | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
+             ("batch of one, tanh through exp", "| batch of one, tanh through exp | 1 846 | 1.4e-04 | 1.4e-04 | 1.4e-04 |"),
+             ("as is, tanh through exp", "| as it is, tanh through exp | 1 837 | 1.4e-04 | 1.4e-04 | 1.4e-04 |")]
 QUOTES += [
-    ("docs/benchmarks.md", "[`recompute.json`](recompute.json) (load average 0.9 at", RCP,
+    ("docs/benchmarks.md", "[`recompute.json`](recompute.json) (load average 0.0 at", RCP,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7.0e-05 |", RCP,
-     _RF + "as is.steps", lambda v: f"{v:,}".replace(",", " ")),
 ] + [
     ("docs/benchmarks.md", row, RCP, f"{_RF}{form}.gradients.{k}.max_rel_error_vs_fd", _e)
-    for form, row in [("as is", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7.0e-05 |"),
-                      ("batch of one", "| batch of one | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
-                      ("batch of one + barriers", "| batch of one, barriers | 1 822 | 0.110 | 0.821 | 3.7e-04 |"),
-                      ("batch of one, JVP as is", "| batch of one, JVP as it is | 1 822 | 0.110 | 0.821 | 3.7e-04 |")]
-    for k in ("default", "20", "4096")
+    for form, row in _RCP_ROWS for k in ("default", "20", "4096")
 ] + [
-    ("docs/benchmarks.md", "| batch of one | 1 822 | 0.110 | 0.821 | 3.7e-04 |", RCP, _RF + "batch of one.steps",
-     lambda v: f"{v:,}".replace(",", " ")),
+    ("docs/benchmarks.md", row, RCP, f"{_RF}{form}.steps", lambda v: f"{v:,}".replace(",", " "))
+    for form, row in _RCP_ROWS
+] + [
     ("docs/benchmarks.md", "(d/dKd is -0.0831 with the default checkpoints", RCP,
      _RF + "batch of one.gradients.default.gradient.2", lambda v: f"{v:.4f}"),
     ("docs/benchmarks.md", "-0.0134 with 20, against\n-0.0749 from central", RCP,
      _RF + "batch of one.gradients.20.gradient.2", lambda v: f"{v:.4f}"),
     ("docs/benchmarks.md", "-0.0134 with 20, against\n-0.0749 from central", RCP,
      _RF + "batch of one.central_differences.2", lambda v: f"{v:.4f}"),
-    ("docs/benchmarks.md", "one forward run 0.248 s as\nit is", RCP, _RC + "as is.forward_cpu_s", lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", "and 0.194 s as a batch of one", RCP, _RC + "batch of one.forward_cpu_s",
-     lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", "the reverse gradient 1.76 against 1.50 s", RCP, _RC + "as is.gradient_cpu_s",
-     lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", "the reverse gradient 1.76 against 1.50 s", RCP, _RC + "batch of one.gradient_cpu_s",
-     lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", "a batch of 16 0.0816 against 0.0795 s", RCP, _RC + "as is.batched_per_config_cpu_s",
-     lambda v: f"{v:.4f}"),
-    ("docs/benchmarks.md", "a batch of 16 0.0816 against 0.0795 s", RCP, _RC + "batch of one.batched_per_config_cpu_s",
-     lambda v: f"{v:.4f}"),
+] + [
+    ("docs/benchmarks.md", quoted, RCP, _RC + key, fmt) for quoted, key, fmt in [
+        ("one forward run 0.246 s as it is", "as is.forward_cpu_s", lambda v: f"{v:.3f}"),
+        ("and 0.191 s as a batch of one", "batch of one.forward_cpu_s", lambda v: f"{v:.3f}"),
+        ("reverse gradient 1.80 against 1.56 s", "as is.gradient_cpu_s", lambda v: f"{v:.2f}"),
+        ("reverse gradient 1.80 against 1.56 s", "batch of one.gradient_cpu_s", lambda v: f"{v:.2f}"),
+        ("a batch of 16 0.0809\nagainst 0.0799 s", "as is.batched_per_config_cpu_s", lambda v: f"{v:.4f}"),
+        ("a batch of 16 0.0809\nagainst 0.0799 s", "batch of one.batched_per_config_cpu_s", lambda v: f"{v:.4f}"),
+        ("through `exp`, 0.194 s, 1.59 s and 0.0795 s", "batch of one, tanh through exp.forward_cpu_s",
+         lambda v: f"{v:.3f}"),
+        ("through `exp`, 0.194 s, 1.59 s and 0.0795 s", "batch of one, tanh through exp.gradient_cpu_s",
+         lambda v: f"{v:.2f}"),
+        ("through `exp`, 0.194 s, 1.59 s and 0.0795 s", "batch of one, tanh through exp.batched_per_config_cpu_s",
+         lambda v: f"{v:.4f}"),
+    ]
 ]
 
 QUOTES += [
-    ("docs/own-plant.md", "gave gradients 11 % off with the\ndefault checkpoints and 82 % off with 20", RCP,
+    ("docs/own-plant.md", "gave\ngradients 11 % off with the default checkpoints and 82 % off with 20", RCP,
      _RF + "batch of one.gradients.default.max_rel_error_vs_fd", lambda v: f"{100 * v:.0f}"),
-    ("docs/own-plant.md", "gave gradients 11 % off with the\ndefault checkpoints and 82 % off with 20", RCP,
+    ("docs/own-plant.md", "gave\ngradients 11 % off with the default checkpoints and 82 % off with 20", RCP,
      _RF + "batch of one.gradients.20.max_rel_error_vs_fd", lambda v: f"{100 * v:.0f}"),
 ]
 
