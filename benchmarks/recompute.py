@@ -51,6 +51,8 @@ import numpy as np
 from _common import SWEPT, check_json_path, emit, machine_record, make_loop, sample_gains
 from step_cost import flat_loop
 
+from ehsjax.lowlevel import configure, resolve
+
 
 # Each form maps the field `f(t, z, v)` (`v`: the gains) to another of the same signature.
 def _batch_of_one(field):
@@ -112,28 +114,21 @@ def _traced_as(form):
         jnp.tanh = saved
 
 
-def _with_traced_gains(controller, names, v):
-    """`controller` with gain `names[i] = v[i]` (traceable, through `gain_address`)."""
-    for i, n in enumerate(names):
-        field, idx = controller.gain_address(n)
-        value = v[i] if idx is None else jnp.asarray(getattr(controller, field)).at[idx].set(v[i])
-        controller = eqx.tree_at(lambda c, f=field: getattr(c, f), controller, value)
-    return controller
-
-
 def _cost_fn(loop, names, t1, rtol, form, max_steps, checkpoints=None):
     """`v -> (log mean e^2 over [t1/2, t1], steps)` of `loop` with gains `names = v`."""
     plant, controller, reference = make_loop(loop)
     ts = jnp.linspace(0.0, t1, int(round(t1 / 5e-4)) + 1)
     steady = ts >= t1 / 2
 
+    where = resolve(plant, controller, names)
+
     def field(t, z, v):  # the gains as an explicit argument (a custom JVP cannot close over them)
-        return flat_loop(plant, _with_traced_gains(controller, names, v), reference)[1](t, z)
+        return flat_loop(*configure(plant, controller, where, v), reference)[1](t, z)
 
     f = FORMS[form](field)
 
     def cost(v):
-        z0, _, e_and_u, _ = flat_loop(plant, _with_traced_gains(controller, names, v), reference)
+        z0, _, e_and_u, _ = flat_loop(*configure(plant, controller, where, v), reference)
         sol = diffrax.diffeqsolve(
             diffrax.ODETerm(f), diffrax.Dopri8(), 0.0, t1, 1e-7, z0, args=v,
             saveat=diffrax.SaveAt(ts=ts, fn=lambda t, z, args: e_and_u(t, z)),

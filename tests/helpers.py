@@ -74,15 +74,17 @@ def zero_f(x):
     return jnp.zeros_like(x)
 
 
-def tuning_cost(plant, controller, names, t1, options, ts_dt=5e-4):
+def tuning_cost(plant, controller, names, t1, options, ts_dt=5e-4, adjoint=None):
     """`f(values) -> (log tracking cost, ok)` of `tune`'s rollout (`rollout_terms`) at the
-    gains `names`, on the paper's reference, steady window `[t1/2, t1]`."""
+    gains `names`, on the paper's reference, steady window `[t1/2, t1]`; `adjoint` as
+    `rollout_terms` takes it (default: recursive checkpointing)."""
     spec = tuple(resolve(plant, controller, names))
     ts = jnp.asarray(metric_grid(t1, ts_dt))
     ref = ej.paper_reference()
 
     def f(v):
-        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, options, (t1 / 2, t1))
+        tr, ef, ch, rms, ceiling, ok = rollout_terms(plant, controller, spec, v, ref, t1, ts, options, (t1 / 2, t1),
+                                                   adjoint=adjoint)
         return jnp.log(tr), ok
 
     return f

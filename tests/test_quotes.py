@@ -233,7 +233,7 @@ QUOTES += [
 ]
 
 
-# docs/example-plants.md: every number of its table and its text against docs/example_plants.json
+# docs/benchmarks.md and docs/own-plant.md against docs/recompute.json and docs/metric_grid.json
 def _e(v):
     return f"{v:.1e}" if v < 1e-3 else f"{v:.3f}"
 
@@ -245,7 +245,7 @@ _RCP_ROWS = [("as is", "| as it is (the package) | 1 837 | 7.0e-05 | 7.0e-05 | 7
              ("batch of one, tanh through exp", "| batch of one, tanh through exp | 1 846 | 1.4e-04 | 1.4e-04 | 1.4e-04 |"),
              ("as is, tanh through exp", "| as it is, tanh through exp | 1 837 | 1.4e-04 | 1.4e-04 | 1.4e-04 |")]
 QUOTES += [
-    ("docs/benchmarks.md", "[`recompute.json`](recompute.json) (load average 0.0 at", RCP,
+    ("docs/benchmarks.md", "[`recompute.json`](recompute.json) (load average 0.1 at", RCP,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
 ] + [
     ("docs/benchmarks.md", row, RCP, f"{_RF}{form}.gradients.{k}.max_rel_error_vs_fd", _e)
@@ -262,17 +262,17 @@ QUOTES += [
      _RF + "batch of one.central_differences.2", lambda v: f"{v:.4f}"),
 ] + [
     ("docs/benchmarks.md", quoted, RCP, _RC + key, fmt) for quoted, key, fmt in [
-        ("one forward run 0.246 s as it is", "as is.forward_cpu_s", lambda v: f"{v:.3f}"),
-        ("and 0.191 s as a batch of one", "batch of one.forward_cpu_s", lambda v: f"{v:.3f}"),
-        ("reverse gradient 1.80 against 1.56 s", "as is.gradient_cpu_s", lambda v: f"{v:.2f}"),
-        ("reverse gradient 1.80 against 1.56 s", "batch of one.gradient_cpu_s", lambda v: f"{v:.2f}"),
-        ("a batch of 16 0.0809\nagainst 0.0799 s", "as is.batched_per_config_cpu_s", lambda v: f"{v:.4f}"),
-        ("a batch of 16 0.0809\nagainst 0.0799 s", "batch of one.batched_per_config_cpu_s", lambda v: f"{v:.4f}"),
-        ("through `exp`, 0.194 s, 1.59 s and 0.0795 s", "batch of one, tanh through exp.forward_cpu_s",
+        ("one forward run 0.247 s as it is", "as is.forward_cpu_s", lambda v: f"{v:.3f}"),
+        ("and 0.190 s as a batch of one", "batch of one.forward_cpu_s", lambda v: f"{v:.3f}"),
+        ("reverse gradient 1.81 against 1.51 s", "as is.gradient_cpu_s", lambda v: f"{v:.2f}"),
+        ("reverse gradient 1.81 against 1.51 s", "batch of one.gradient_cpu_s", lambda v: f"{v:.2f}"),
+        ("a batch of 16 0.0803\nagainst 0.0820 s", "as is.batched_per_config_cpu_s", lambda v: f"{v:.4f}"),
+        ("a batch of 16 0.0803\nagainst 0.0820 s", "batch of one.batched_per_config_cpu_s", lambda v: f"{v:.4f}"),
+        ("through `exp`, 0.194 s, 1.57 s and 0.0811 s", "batch of one, tanh through exp.forward_cpu_s",
          lambda v: f"{v:.3f}"),
-        ("through `exp`, 0.194 s, 1.59 s and 0.0795 s", "batch of one, tanh through exp.gradient_cpu_s",
+        ("through `exp`, 0.194 s, 1.57 s and 0.0811 s", "batch of one, tanh through exp.gradient_cpu_s",
          lambda v: f"{v:.2f}"),
-        ("through `exp`, 0.194 s, 1.59 s and 0.0795 s", "batch of one, tanh through exp.batched_per_config_cpu_s",
+        ("through `exp`, 0.194 s, 1.57 s and 0.0811 s", "batch of one, tanh through exp.batched_per_config_cpu_s",
          lambda v: f"{v:.4f}"),
     ]
 ]
@@ -283,6 +283,7 @@ QUOTES += [
     ("docs/own-plant.md", "gave\ngradients 11 % off with the default checkpoints and 82 % off with 20", RCP,
      _RF + "batch of one.gradients.20.max_rel_error_vs_fd", lambda v: f"{100 * v:.0f}"),
 ]
+
 
 def _mg(h, dt, key):
     return f"horizons.{h}.rows.{dt}.{key}"
@@ -311,6 +312,7 @@ QUOTES += [
      _mg(1, "1e-03", "max_rel_difference_vs_finest.max_abs_error_steady"), lambda v: f"{v:.1e}"),
 ]
 
+# docs/example-plants.md: every number of its table and its text against docs/example_plants.json
 EXP = "docs/example_plants.json"
 _G3 = lambda v: f"{v:.3g}"  # noqa: E731
 _F0 = lambda v: f"{v:.0f}"  # noqa: E731

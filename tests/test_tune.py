@@ -47,20 +47,15 @@ def test_pid_gradient_does_not_depend_on_the_checkpoint_schedule():
     """Reverse mode recomputes the steps it did not store, and the adaptive controller turns
     a state's last bit into an accept or reject decision: the gradient is the forward run's
     only if every recomputed step is bit-equal to it. With 20 checkpoints nearly every step
-    is recomputed. (A batch-of-one form of the field broke this and gave d/dKd 10 % off
+    is recomputed. (A batch-of-one form of the field broke this and gave d/dKd 11 % off
     here: `benchmarks/recompute.py`, `docs/recompute.json`.)"""
     import diffrax
 
-    plant, c = ej.ehs_preset("paper"), ej.PID()
-    spec = tuple(resolve(plant, c, ["Kp", "Ki", "Kd"]))
-    ts, ref = jnp.asarray(metric_grid(0.5, 5e-4)), ej.paper_reference()
+    plant, v = ej.ehs_preset("paper"), jnp.array([500.0, 1e4, 0.01])
 
     def grad(adjoint):
-        def f(v):
-            tr = rollout_terms(plant, c, spec, v, ref, 0.5, ts, GRAD_OPTIONS, (0.25, 0.5), adjoint=adjoint)[0]
-            return jnp.log(tr)
-
-        return jax.jit(jax.grad(f))(jnp.array([500.0, 1e4, 0.01]))
+        cost = tuning_cost(plant, ej.PID(), ["Kp", "Ki", "Kd"], 0.5, GRAD_OPTIONS, adjoint=adjoint)
+        return jax.jit(jax.grad(lambda v: cost(v)[0]))(v)
 
     g_default = grad(None)
     g_few = grad(diffrax.RecursiveCheckpointAdjoint(checkpoints=20))
