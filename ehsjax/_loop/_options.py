@@ -15,11 +15,14 @@ import numpy as np
 
 from .._core._metrics import steady_window
 from .._core._validate import check_integer, check_real
+from ._dopri8 import StateMajorDopri8
 
 _SOLVERS = {
     "tsit5": diffrax.Tsit5,
     "dopri5": diffrax.Dopri5,
-    "dopri8": diffrax.Dopri8,
+    # The same method twice: ehsjax's layout of the stages (cheaper under vmap) and diffrax's.
+    "dopri8": StateMajorDopri8,
+    "diffrax-dopri8": diffrax.Dopri8,
     "bosh3": diffrax.Bosh3,
     "heun": diffrax.Heun,
     "ralston": diffrax.Ralston,
@@ -30,7 +33,7 @@ _SOLVERS = {
 
 # Where each explicit method's stability function crosses |R(x)| = 1 on the negative
 # real axis (computed by one step of y' = x y; tests/test_solver.py checks it).
-REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51, "heun": 2.0,
+REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "diffrax-dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51, "heun": 2.0,
                            "ralston": 2.0, "euler": 2.0}
 
 
@@ -38,7 +41,10 @@ class Solver(eqx.Module):
     """How the closed loop is integrated; recorded with every result.
 
     - `method`: one of `tsit5`, `dopri5`, `dopri8`, `bosh3`, `heun`, `ralston`,
-      `euler` (explicit) or `kvaerno5` (implicit).
+      `euler` (explicit) or `kvaerno5` (implicit), diffrax's solvers of those names,
+      except `dopri8`: ehsjax's [`StateMajorDopri8`][ehsjax.StateMajorDopri8], the same
+      method with its stages laid out for vmapped sweeps; `diffrax-dopri8` is
+      `diffrax.Dopri8` itself.
     - Fixed step: give `dt` and leave `rtol`/`atol` as None.
     - Adaptive: give `rtol` and `atol` (PID step-size control); `dt` is then the
       first trial step and `dtmax` caps the step.
@@ -109,7 +115,9 @@ class Solver(eqx.Module):
         return int(math.ceil(t1 / self.dt)) + 16
 
     def describe(self) -> dict:
-        d = {"method": self.method, "states": "scaled: y / S, S = each state's natural size" if self.scaled
+        cls = _SOLVERS[self.method]
+        d = {"method": self.method, "solver": f"{cls.__module__.split('.')[0]}.{cls.__name__}",
+             "states": "scaled: y / S, S = each state's natural size" if self.scaled
              else "unscaled (SI units)"}
         if self.adaptive:
             d.update(rtol=self.rtol, atol=self.atol, dt0=self.dt, dtmax=self.dtmax, controller="PID step size")

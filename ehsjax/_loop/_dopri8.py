@@ -1,0 +1,112 @@
+"""Dormand-Prince 8(7) with its stages stored state-major: ehsjax's default solver,
+a `diffrax` solver that any `diffrax.diffeqsolve` can use."""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import diffrax
+import equinox.internal as eqxi
+import jax
+import jax.numpy as jnp
+import jax.tree_util as jtu
+import numpy as np
+
+_TABLEAU = diffrax.Dopri8.tableau
+_STAGES = _TABLEAU.num_stages
+_A = np.zeros((_STAGES, _STAGES))
+for _i, _row in enumerate(_TABLEAU.a_lower):
+    _A[_i + 1, : _i + 1] = _row
+_C = np.concatenate([[_TABLEAU.c1], _TABLEAU.c])
+_B_ERROR = np.asarray(_TABLEAU.b_error)
+# Bogacki-Shampine's 8th-order dense output, as diffrax.Dopri8 interpolates.
+_DENSE = np.asarray(diffrax.Dopri8.interpolation_cls.eval_coeffs)
+assert _TABLEAU.fsal and _TABLEAU.ssal and _TABLEAU.c1 == 0.0 and _B_ERROR[-1] == 0.0
+
+
+def _stage_sum(k, w):
+    """`sum_j w[j] k[..., j]` for stages stored along the last axis."""
+    return jnp.dot(k, w.astype(k.dtype), precision=jax.lax.Precision.HIGHEST)
+
+
+class StateMajorInterpolation(diffrax.AbstractLocalInterpolation):
+    """Dense output of [`StateMajorDopri8`][ehsjax.StateMajorDopri8] over one step:
+    diffrax.Dopri8's 8th-order interpolant on stages stored along each leaf's last axis."""
+
+    t0: float
+    t1: float
+    y0: object
+    k: object
+
+    def __init__(self, *, t0, t1, y0, y1, k):
+        del y1
+        self.t0, self.t1, self.y0, self.k = t0, t1, y0, k
+
+    def evaluate(self, t0, t1=None, left: bool = True):
+        del left
+        if t1 is not None:
+            return jtu.tree_map(lambda b, a: b - a, self.evaluate(t1), self.evaluate(t0))
+        span = self.t1 - self.t0
+        empty = span == 0
+        s = jnp.where(empty, 0.0, (t0 - self.t0) / jnp.where(empty, 1.0, span))
+        w = jax.vmap(jnp.polyval, in_axes=(0, None))(jnp.asarray(_DENSE, s.dtype), s) * s
+        return jtu.tree_map(lambda y, k: y + _stage_sum(k, w), self.y0, self.k)
+
+
+class StateMajorDopri8(diffrax.AbstractERK):
+    """Dormand-Prince's 8(7) method (diffrax.Dopri8's tableau, embedded error estimate,
+    first-same-as-last stage and dense output) with the stages of each state leaf stored
+    along a new last axis instead of a new first one.
+
+    The solution is the same up to rounding: `diffeqsolve` takes the same steps as with
+    `diffrax.Dopri8` on the test problems of `tests/test_dopri8.py`. What changes is the
+    memory layout under `jax.vmap`: diffrax.Dopri8 holds a batch's stages as
+    `[batch, stage, state]`, so every stage's weighted sum of the earlier stages first
+    copies the whole array into `[stage, batch * state]`; here they are
+    `[batch, state, stage]` and the sum is one contiguous matrix-vector product. On
+    ehsjax's closed loops that makes a vmapped sweep about 30 % cheaper per
+    configuration (docs/benchmarks.md); a single solve costs the same.
+
+    Forward- and reverse-mode differentiation work as with diffrax's own Runge-Kutta
+    solvers (the stage loop is an equinox checkpointed while loop, whose recomputed
+    stages are bit-equal to the forward ones); `scan_kind` as for diffrax.Dopri8.
+    Use it wherever diffrax.Dopri8 goes:
+    `diffrax.diffeqsolve(term, ehsjax.StateMajorDopri8(), t0, t1, dt0, y0, ...)`.
+    """
+
+    tableau: ClassVar[diffrax.ButcherTableau] = _TABLEAU
+    interpolation_cls: ClassVar = StateMajorInterpolation
+
+    def order(self, terms):
+        del terms
+        return 8
+
+    def step(self, terms, t0, t1, y0, args, solver_state, made_jump):
+        first_step, f0 = solver_state
+        control = terms.contr(t0, t1)
+        dt = t1 - t0
+        # The first stage is the previous step's last one, except on the first step and
+        # after a jump; then (for the whole batch, as diffrax does) it is evaluated here.
+        evaluate_first = eqxi.unvmap_any(first_step | made_jump)
+        f0 = jtu.tree_map(lambda x: jnp.where(evaluate_first, jnp.zeros_like(x), x), f0)
+        k0, treedef = jtu.tree_flatten(terms.prod(f0, control))
+        ks = [jnp.zeros(k.shape + (_STAGES,), k.dtype).at[..., 0].set(k) for k in k0]
+        a, c = jnp.asarray(_A), jnp.asarray(_C)
+
+        def stage(val):
+            i, ks, _, _ = val
+            # Unwritten stages are zero and carry zero weight: reading the whole buffer is safe.
+            yi = jtu.tree_map(lambda y, d: y + d, y0, treedef.unflatten([_stage_sum(k[...], a[i]) for k in ks]))
+            fi = terms.vf(t0 + c[i] * dt, yi, args)
+            ki = treedef.flatten_up_to(terms.prod(fi, control))
+            return i + 1, [k.at[..., i].set(x) for k, x in zip(ks, ki)], yi, fi
+
+        start = jnp.where(evaluate_first, 0, 1)
+        # The last stage is evaluated at (t1, y1) (first same as last): its y is the solution.
+        _, ks, y1, f1 = eqxi.while_loop(
+            lambda val: val[0] < _STAGES, stage, (start, ks, y0, f0), max_steps=_STAGES,
+            buffers=lambda val: val[1], kind="checkpointed" if self.scan_kind is None else self.scan_kind,
+            checkpoints=_STAGES, base=_STAGES)
+        ks = treedef.unflatten(ks)
+        y_error = jtu.tree_map(lambda k: _stage_sum(k, jnp.asarray(_B_ERROR)), ks)
+        return y1, y_error, dict(y0=y0, y1=y1, k=ks), (jnp.array(False), f1), diffrax.RESULTS.successful
