@@ -33,6 +33,11 @@ process), on the default solver (`ehsjax.DEFAULT_SOLVER`), with wall
    LSODA and DOP853 in the scaled coordinates `y / S` with `atol = rtol` (the same
    error test as per-state `atol = rtol * S`).
 
+`--table-only` runs the one-run table instead (`proposed-revised`, horizons
+`--table-t1`): `simulate`, `sweep` and the same two with `diffrax.Dopri8` in place
+of the default `ehsjax.StateMajorDopri8`, the gradients, scipy's LSODA, the compiled
+peer and its finite differences, and both at matched accuracy.
+
 The ratios (scipy peer / batched ehsjax per configuration, unbatched / batched,
 compiled peer / batched) and the headline numbers are printed at the end and
 kept in the JSON with every setting, the machine and the versions.
@@ -556,6 +561,20 @@ def summary_table(t1, n_batch, repeat, seed, with_compiled=True, with_scipy=True
         "wall_s": w / n_batch, "cpu_s": c / n_batch, "batch_wall_s": w, "batch_cpu_s": c,
         "devices": res.meta["devices"], "n_success": int(np.sum(res.result == 0)),
         "steps_per_config_median": float(np.median(res.num_steps))}
+    # The same two runs with diffrax.Dopri8 (the same method, diffrax's layout of the stages)
+    # in place of the default's ehsjax.StateMajorDopri8.
+    d = ej.DEFAULT_SOLVER
+    dx = ej.Options(solver=ej.Solver("diffrax-dopri8", dt=d.dt, rtol=d.rtol, atol=d.atol))
+    ej.simulate(plant, controller, reference, t1=t1, options=dx)  # compile
+    sim_d, w, c, _ = _timed(lambda: ej.simulate(plant, controller, reference, t1=t1, options=dx), repeat)
+    rows["diffrax.Dopri8 in place of the default solver: simulate (one configuration)"] = {
+        "wall_s": w, "cpu_s": c, "steps": sim_d.stats["num_steps"], "result": sim_d.result,
+        "max_abs_e_minus_e_tight_m": float(np.max(np.abs(sim_d.error_metric - e_ref)))}
+    ej.sweep(plant, controller, params, reference, options=dx, **kw)  # compile
+    res_d, w, c, _ = _timed(lambda: ej.sweep(plant, controller, params, reference, options=dx, **kw), 1)
+    rows[f"diffrax.Dopri8 in place of the default solver: sweep ({n_batch} configurations, per configuration)"] = {
+        "wall_s": w / n_batch, "cpu_s": c / n_batch, "batch_wall_s": w, "batch_cpu_s": c,
+        "n_success": int(np.sum(res_d.result == 0)), "steps_per_config_median": float(np.median(res_d.num_steps))}
     # ehsjax gradient of the tuning cost (log of the steady mean e^2 on a 5e-4 s grid), 7 gains
     names = list(GRAD_NAMES)
     spec = tuple(resolve(plant, controller, names))
@@ -728,6 +747,8 @@ def summary_ratios(tab):
     r = tab["rows"]
     get = lambda prefix: next((v for k, v in r.items() if k.startswith(prefix) and "cpu_s" in v), None)  # noqa: E731
     single, batch = get("ehsjax simulate"), get("ehsjax sweep")
+    single_d, batch_d = get("diffrax.Dopri8 in place of the default solver: simulate"), \
+        get("diffrax.Dopri8 in place of the default solver: sweep")
     fwd, rev, fwm = get("ehsjax tuning cost, forward"), get("ehsjax gradient in 7 gains, reverse mode (rec"), \
         get("ehsjax gradient in 7 gains, forward")
     sp, cp, cfd = get("scipy LSODA"), get("compiled peer: numbalsoda"), get("compiled peer: one-sided")
@@ -736,6 +757,10 @@ def summary_ratios(tab):
                    "peers' throughput is P times one process's."}
     cores = os.cpu_count() or 1
     out["cores"] = cores
+    if batch and batch_d:
+        out["sweep_with_diffrax_dopri8_over_default_per_config_cpu"] = batch_d["cpu_s"] / batch["cpu_s"]
+    if single and single_d:
+        out["simulate_with_diffrax_dopri8_over_default_cpu"] = single_d["cpu_s"] / single["cpu_s"]
     if batch and sp:
         out["scipy_over_batched_per_config_cpu"] = sp["cpu_s"] / batch["cpu_s"]
     if batch and cp:
