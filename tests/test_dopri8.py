@@ -97,17 +97,13 @@ def test_derivatives_equal_diffrax_dopri8(adjoint):
            "forward": diffrax.ForwardMode()}[adjoint]
     diff = jax.jacfwd if adjoint == "forward" else jax.grad
 
-    def cost(solver):
-        def f(k):
-            ys = _solve(solver, args=k, adjoint=adj, saveat=diffrax.SaveAt(ts=TS[::50])).ys
-            return jnp.sum(ys[:, 0] ** 2)
-        return jax.jit(diff(f))
+    def value(solver, k, adjoint=diffrax.RecursiveCheckpointAdjoint()):
+        return jnp.sum(_solve(solver, args=k, adjoint=adjoint, saveat=diffrax.SaveAt(ts=TS[::50])).ys[:, 0] ** 2)
 
-    mine, theirs = cost(ej.StateMajorDopri8())(1.2), cost(diffrax.Dopri8())(1.2)
-    h = 1e-5
-    fd = (jax.jit(lambda k: jnp.sum(_solve(diffrax.Dopri8(), args=k, saveat=diffrax.SaveAt(ts=TS[::50])).ys[:, 0] ** 2))
-          (1.2 + h) - jax.jit(lambda k: jnp.sum(_solve(diffrax.Dopri8(), args=k,
-                                                      saveat=diffrax.SaveAt(ts=TS[::50])).ys[:, 0] ** 2))(1.2 - h)) / (2 * h)
+    mine = jax.jit(diff(lambda k: value(ej.StateMajorDopri8(), k, adj)))(1.2)
+    theirs = jax.jit(diff(lambda k: value(diffrax.Dopri8(), k, adj)))(1.2)
+    h, f = 1e-5, jax.jit(lambda k: value(diffrax.Dopri8(), k))
+    fd = (f(1.2 + h) - f(1.2 - h)) / (2 * h)
     assert np.isfinite(float(mine))
     np.testing.assert_allclose(float(mine), float(theirs), rtol=1e-8)
     np.testing.assert_allclose(float(mine), float(fd), rtol=1e-5)
