@@ -20,7 +20,9 @@ CLC = "docs/closed_loop_cost.json"
 PEER = "compiled peer: numbalsoda LSODA, rtol 1e-8 on y / S (one configuration)"
 CLC_OLD = "docs/closed_loop_cost_before_rhs.json"  # the same table before the cheaper right-hand side
 CLC_PREV = "docs/closed_loop_cost_before_state_major.json"
-LAYOUT = "docs/stage_layout.json"  # the same table with diffrax.Dopri8 as the default
+LAYOUT = "docs/stage_layout.json"
+CERT_T = "docs/certify_timing.json"
+_CD, _CX = "runs.default.", "runs.diffrax_dopri8."  # the same table with diffrax.Dopri8 as the default
 RHS = "docs/rhs_cost_ab.json"  # the A/B run of the four forms (an earlier version of rhs_cost.py)
 RHS_NOW = "docs/rhs_cost.json"
 GCK = "docs/gradient_checkpoints.json"
@@ -53,6 +55,27 @@ QUOTES = [
      lambda v: f"{v:,.0f}".replace(",", " ")),
     ("docs/benchmarks.md", "(medians 1 680 to 1 691)", LAYOUT, "rows.batch 64.dopri8.steps_median",
      lambda v: f"{v:,.0f}".replace(",", " ")),
+    # the certificate of `proposed` timed (docs/certify_timing.json)
+    ("docs/benchmarks.md", "| `ehsjax.StateMajorDopri8` (the default) | 153.7 s | 280.4 s | 0.8 | 688 of 688", CERT_T,
+     _CD + "wall_s", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `ehsjax.StateMajorDopri8` (the default) | 153.7 s | 280.4 s | 0.8 | 688 of 688", CERT_T,
+     _CD + "cpu_s", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `ehsjax.StateMajorDopri8` (the default) | 153.7 s | 280.4 s | 0.8 | 688 of 688", CERT_T,
+     _CD + "load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `ehsjax.StateMajorDopri8` (the default) | 153.7 s | 280.4 s | 0.8 | 688 of 688", CERT_T,
+     _CD + "n_violations", lambda v: f"{v}"),
+    ("docs/benchmarks.md", "| `diffrax.Dopri8` | 242.2 s | 441.2 s | 1.0 | 688 of 688", CERT_T, _CX + "wall_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `diffrax.Dopri8` | 242.2 s | 441.2 s | 1.0 | 688 of 688", CERT_T, _CX + "cpu_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "| `diffrax.Dopri8` | 242.2 s | 441.2 s | 1.0 | 688 of 688", CERT_T,
+     _CX + "load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "certificate costs 1.57x the CPU time", CERT_T, "diffrax_over_default_cpu", lambda v: f"{v:.2f}"),
+    ("docs/certificates.md", "153.7 s wall in a fresh process at load average 0.8", CERT_T, _CD + "wall_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/certificates.md", "153.7 s wall in a fresh process at load average 0.8", CERT_T,
+     _CD + "load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/certificates.md", "242.2 s with `--solver diffrax-dopri8`", CERT_T, _CX + "wall_s", lambda v: f"{v:.1f}"),
     # the one-run table (docs/closed_loop_cost.json) and the previous run (CLC_PREV)
     ("docs/benchmarks.md", "costs 1.34x (1 s) and 1.41x (2 s) more per", CLC,
      'table.0.ratios.sweep_with_diffrax_dopri8_over_default_per_config_cpu', lambda v: f"{v:.2f}"),
