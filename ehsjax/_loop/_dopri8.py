@@ -58,18 +58,20 @@ class StateMajorDopri8(diffrax.AbstractERK):
     first-same-as-last stage and dense output) with the stages of each state leaf stored
     along a new last axis instead of a new first one.
 
-    The solution is the same up to rounding: `diffeqsolve` takes the same steps as with
-    `diffrax.Dopri8` on the test problems of `tests/test_dopri8.py`. What changes is the
-    memory layout under `jax.vmap`: diffrax.Dopri8 holds a batch's stages as
-    `[batch, stage, state]`, so every stage's weighted sum of the earlier stages first
-    copies the whole array into `[stage, batch * state]`; here they are
-    `[batch, state, stage]` and the sum is one contiguous matrix-vector product. On
-    ehsjax's closed loops that makes a vmapped sweep about 30 % cheaper per
-    configuration (docs/benchmarks.md); a single solve costs the same.
+    One step equals diffrax.Dopri8's to rounding, and whole solves agree within their
+    tolerance (where the error estimate is at the level of rounding the two step
+    sequences part; `tests/test_dopri8.py`). What changes is the memory layout under
+    `jax.vmap`: diffrax.Dopri8 holds a batch's stages as `[batch, stage, state]`, so
+    every stage's weighted sum of the earlier stages first copies the whole array into
+    `[stage, batch * state]`; here they are `[batch, state, stage]` and the sum is one
+    contiguous matrix-vector product. On ehsjax's closed loops a vmapped sweep of 64
+    configurations costs about a quarter less per configuration (docs/benchmarks.md,
+    "The stages' layout under vmap"); a single solve costs the same.
 
     Forward- and reverse-mode differentiation work as with diffrax's own Runge-Kutta
-    solvers (the stage loop is an equinox checkpointed while loop, whose recomputed
-    stages are bit-equal to the forward ones); `scan_kind` as for diffrax.Dopri8.
+    solvers: the stage loop is an equinox checkpointed while loop, as theirs is
+    (`tests/test_tune.py` checks that the loop's reverse-mode gradients do not depend on
+    the checkpoint count); `scan_kind` as for diffrax.Dopri8.
     Use it wherever diffrax.Dopri8 goes:
     `diffrax.diffeqsolve(term, ehsjax.StateMajorDopri8(), t0, t1, dt0, y0, ...)`.
     """

@@ -33,8 +33,8 @@ _SOLVERS = {
 
 # Where each explicit method's stability function crosses |R(x)| = 1 on the negative
 # real axis (computed by one step of y' = x y; tests/test_solver.py checks it).
-REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "diffrax-dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51, "heun": 2.0,
-                           "ralston": 2.0, "euler": 2.0}
+REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "diffrax-dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51,
+                           "heun": 2.0, "ralston": 2.0, "euler": 2.0}
 
 
 class Solver(eqx.Module):
