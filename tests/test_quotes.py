@@ -76,6 +76,10 @@ QUOTES = [
     ("docs/certificates.md", "153.7 s wall in a fresh process at load average 0.8", CERT_T,
      _CD + "load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
     ("docs/certificates.md", "242.2 s with `--solver diffrax-dopri8`", CERT_T, _CX + "wall_s", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "[The stages' layout under vmap](#the-stages-layout-under-vmap): 11.80 against\n  15.23 us", LAYOUT,
+     "rows.batch 64.dopri8.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "[The stages' layout under vmap](#the-stages-layout-under-vmap): 11.80 against\n  15.23 us", LAYOUT,
+     "rows.batch 64.diffrax-dopri8.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
     # the one-run table (docs/closed_loop_cost.json) and the previous run (CLC_PREV)
     ("docs/benchmarks.md", "costs 1.34x (1 s) and 1.41x (2 s) more per", CLC,
      'table.0.ratios.sweep_with_diffrax_dopri8_over_default_per_config_cpu', lambda v: f"{v:.2f}"),
