@@ -1,14 +1,15 @@
-"""The Dopri8 stages' memory layout under vmap: ehsjax.StateMajorDopri8 against diffrax.Dopri8.
+"""The Runge-Kutta stages' memory layout under vmap: ehsjax's state-major solvers against diffrax's.
 
-    python benchmarks/stage_layout.py [--loop proposed-revised] [--t1 0.5] [--batches 1,8,64,256]
-        [--repeat 3] [--json OUT]
+    python benchmarks/stage_layout.py [--method dopri8] [--loop proposed-revised] [--t1 0.5]
+        [--batches 1,8,64,256] [--repeat 3] [--json OUT]
 
-The same method twice (diffrax.Dopri8's tableau, error estimate and dense output):
-`Solver("dopri8")`, the default, runs `ehsjax.StateMajorDopri8`, which keeps each
-state's stages along a last axis, and `Solver("diffrax-dopri8")` runs
-`diffrax.Dopri8`, which keeps them along a first axis, so that under `vmap` a batch's
-stages are `[batch, stage, state]`. Both at the default tolerances (rtol = atol = 1e-9
-on the scaled states, step cap and stall check on).
+The same method twice (diffrax's tableau, error estimate and dense output):
+`Solver(method)` runs ehsjax's state-major solver (`dopri8`, the default:
+`ehsjax.StateMajorDopri8`; `tsit5`, `dopri5`, `bosh3`), which keeps each state's
+stages along a last axis, and `Solver("diffrax-" + method)` runs diffrax's own, which
+keeps them along a first axis, so that under `vmap` a batch's stages are
+`[batch, stage, state]`. Both at the default tolerances (rtol = atol = 1e-9 on the
+scaled states, step cap and stall check on).
 
 For each batch size: `ehsjax.sweep` of that many configurations (gains +-20 % around
 the defaults, seeded) on ONE device (so the batch is one vmapped solve), over `--t1`;
@@ -29,24 +30,21 @@ from _common import SWEPT, check_json_path, emit, interleaved, log, machine_reco
 
 import ehsjax as ej
 
-METHODS = ("dopri8", "diffrax-dopri8")
-
-
 def options(method):
     d = ej.DEFAULT_SOLVER
     return ej.Options(solver=ej.Solver(method, dt=d.dt, rtol=d.rtol, atol=d.atol))
 
 
-def run_fns(loop, t1, n, seed):
+def run_fns(loop, t1, n, seed, methods):
     plant, controller, reference = make_loop(loop)
     fns = {}
     if n == 1:
-        for m in METHODS:
+        for m in methods:
             fns[m] = lambda m=m: ej.simulate(plant, controller, reference, t1=t1, options=options(m))
         return fns
     params = sample_gains(controller, SWEPT[loop], n, seed)
     kw = dict(t1=t1, chunk_size=n, devices=jax.local_devices()[:1], progress=None, with_margins=False)
-    for m in METHODS:
+    for m in methods:
         fns[m] = lambda m=m: ej.sweep(plant, controller, params, reference, options=options(m), **kw)
     return fns
 
@@ -72,6 +70,7 @@ def metric_difference(a: dict, b: dict) -> float:
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--method", default="dopri8", choices=["dopri8", "tsit5", "dopri5", "bosh3"])
     ap.add_argument("--loop", default="proposed-revised", choices=sorted(SWEPT))
     ap.add_argument("--t1", type=float, default=0.5)
     ap.add_argument("--batches", default="1,8,64,256")
@@ -81,17 +80,19 @@ def main(argv=None):
     a = ap.parse_args(argv)
     check_json_path(a.json)
     batches = [int(b) for b in a.batches.split(",")]
+    mine, theirs = a.method, f"diffrax-{a.method}"
+    methods = (mine, theirs)
     if any(b < 1 for b in batches):
         raise SystemExit(f"--batches must be positive integers; got {a.batches!r}")
     out = {"machine": machine_record(), "settings": vars(a), "loop": a.loop, "preset": "paper",
-           "solvers": {m: options(m).solver.describe() for m in METHODS},
+           "solvers": {m: options(m).solver.describe() for m in methods},
            "note": "one device per batch (one vmapped solve); batch 1 is simulate; CPU = process_time",
            "rows": {}}
     for n in batches:
         log(f"batch {n}")
-        meas = interleaved(run_fns(a.loop, a.t1, n, a.seed), a.repeat, f"batch {n}")
+        meas = interleaved(run_fns(a.loop, a.t1, n, a.seed, methods), a.repeat, f"batch {n}")
         row, ms = {}, {}
-        for m in METHODS:
+        for m in methods:
             steps, met = steps_and_metrics(meas[m]["out"], n)
             cpu = median(meas[m]["cpu_s"])
             row[m] = {"solver": out["solvers"][m]["solver"], "cpu_s": cpu, "wall_s": median(meas[m]["wall_s"]),
@@ -100,11 +101,11 @@ def main(argv=None):
                       "ms_per_config_cpu": cpu / n * 1e3}
             ms[m] = met
         row["diffrax_over_state_major_per_config_step_cpu"] = (
-            row["diffrax-dopri8"]["us_per_config_step_cpu"] / row["dopri8"]["us_per_config_step_cpu"])
-        row["max_relative_metric_difference"] = metric_difference(ms["dopri8"], ms["diffrax-dopri8"])
+            row[theirs]["us_per_config_step_cpu"] / row[mine]["us_per_config_step_cpu"])
+        row["max_relative_metric_difference"] = metric_difference(ms[mine], ms[theirs])
         out["rows"][f"batch {n}"] = row
-        log(f"  {n}: {row['dopri8']['us_per_config_step_cpu']:.2f} against "
-            f"{row['diffrax-dopri8']['us_per_config_step_cpu']:.2f} us per configuration-step (CPU), "
+        log(f"  {n}: {row[mine]['us_per_config_step_cpu']:.2f} against "
+            f"{row[theirs]['us_per_config_step_cpu']:.2f} us per configuration-step (CPU), "
             f"metrics within {row['max_relative_metric_difference']:.1e} (relative)")
         emit(out, a.json, show=False)
     emit(out, a.json)

@@ -47,7 +47,10 @@ from ._loop._continuous import vector_field as vector_field
 from ._loop._options import Options as Options
 from ._loop._options import Solver as Solver
 from ._loop._solver import StallGuard as StallGuard
-from ._loop._dopri8 import StateMajorDopri8 as StateMajorDopri8
+from ._loop._state_major import StateMajorDopri8 as StateMajorDopri8
+from ._loop._state_major import StateMajorTsit5 as StateMajorTsit5
+from ._loop._state_major import StateMajorDopri5 as StateMajorDopri5
+from ._loop._state_major import StateMajorBosh3 as StateMajorBosh3
 from ._loop._options import Bounds as Bounds
 from ._loop._options import DEFAULT_OPTIONS as DEFAULT_OPTIONS
 from ._loop._options import DEFAULT_SOLVER as DEFAULT_SOLVER

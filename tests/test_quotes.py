@@ -19,10 +19,11 @@ INNER = "docs/inner_steps.json"
 CLC = "docs/closed_loop_cost.json"
 PEER = "compiled peer: numbalsoda LSODA, rtol 1e-8 on y / S (one configuration)"
 CLC_OLD = "docs/closed_loop_cost_before_rhs.json"  # the same table before the cheaper right-hand side
-CLC_PREV = "docs/closed_loop_cost_before_state_major.json"
+CLC_PREV = "docs/closed_loop_cost_before_state_major.json"  # the same table with diffrax.Dopri8 as the default
 LAYOUT = "docs/stage_layout.json"
+LAYOUT_T5 = "docs/stage_layout_tsit5.json"
 CERT_T = "docs/certify_timing.json"
-_CD, _CX = "runs.default.", "runs.diffrax_dopri8."  # the same table with diffrax.Dopri8 as the default
+_CD, _CX = "runs.default.", "runs.diffrax_dopri8."
 RHS = "docs/rhs_cost_ab.json"  # the A/B run of the four forms (an earlier version of rhs_cost.py)
 RHS_NOW = "docs/rhs_cost.json"
 GCK = "docs/gradient_checkpoints.json"
@@ -80,6 +81,28 @@ QUOTES = [
      "rows.batch 64.dopri8.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
     ("docs/benchmarks.md", "[The stages' layout under vmap](#the-stages-layout-under-vmap): 11.80 against\n  15.23 us", LAYOUT,
      "rows.batch 64.diffrax-dopri8.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 64.tsit5.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 64.diffrax-tsit5.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 64.diffrax_over_state_major_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 256.tsit5.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 256.diffrax-tsit5.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 256.diffrax_over_state_major_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 1.tsit5.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 1.diffrax-tsit5.us_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 1.diffrax_over_state_major_per_config_step_cpu", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
+     "rows.batch 256.max_relative_metric_difference", lambda v: f"{v:.1e}".replace("e-05", "e-5")),
     # the one-run table (docs/closed_loop_cost.json) and the previous run (CLC_PREV)
     ("docs/benchmarks.md", "costs 1.34x (1 s) and 1.41x (2 s) more per", CLC,
      'table.0.ratios.sweep_with_diffrax_dopri8_over_default_per_config_cpu', lambda v: f"{v:.2f}"),

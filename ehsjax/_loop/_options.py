@@ -15,15 +15,19 @@ import numpy as np
 
 from .._core._metrics import steady_window
 from .._core._validate import check_integer, check_real
-from ._dopri8 import StateMajorDopri8
+from ._state_major import StateMajorBosh3, StateMajorDopri5, StateMajorDopri8, StateMajorTsit5
 
+# The first-same-as-last explicit methods twice: with ehsjax's layout of the stages
+# (cheaper under vmap) and as diffrax's own solvers ("diffrax-" + the name).
 _SOLVERS = {
-    "tsit5": diffrax.Tsit5,
-    "dopri5": diffrax.Dopri5,
-    # The same method twice: ehsjax's layout of the stages (cheaper under vmap) and diffrax's.
+    "tsit5": StateMajorTsit5,
+    "dopri5": StateMajorDopri5,
     "dopri8": StateMajorDopri8,
+    "bosh3": StateMajorBosh3,
+    "diffrax-tsit5": diffrax.Tsit5,
+    "diffrax-dopri5": diffrax.Dopri5,
     "diffrax-dopri8": diffrax.Dopri8,
-    "bosh3": diffrax.Bosh3,
+    "diffrax-bosh3": diffrax.Bosh3,
     "heun": diffrax.Heun,
     "ralston": diffrax.Ralston,
     "euler": diffrax.Euler,
@@ -33,18 +37,20 @@ _SOLVERS = {
 
 # Where each explicit method's stability function crosses |R(x)| = 1 on the negative
 # real axis (computed by one step of y' = x y; tests/test_solver.py checks it).
-REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "diffrax-dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51,
-                           "heun": 2.0, "ralston": 2.0, "euler": 2.0}
+REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51, "heun": 2.0,
+                           "ralston": 2.0, "euler": 2.0}
+REAL_STABILITY_BOUNDARY.update({f"diffrax-{m}": REAL_STABILITY_BOUNDARY[m] for m in ("dopri8", "tsit5", "dopri5", "bosh3")})
 
 
 class Solver(eqx.Module):
     """How the closed loop is integrated; recorded with every result.
 
     - `method`: one of `tsit5`, `dopri5`, `dopri8`, `bosh3`, `heun`, `ralston`,
-      `euler` (explicit) or `kvaerno5` (implicit), diffrax's solvers of those names,
-      except `dopri8`: ehsjax's [`StateMajorDopri8`][ehsjax.StateMajorDopri8], the same
-      method with its stages laid out for vmapped sweeps; `diffrax-dopri8` is
-      `diffrax.Dopri8` itself.
+      `euler` (explicit) or `kvaerno5` (implicit). The first four run ehsjax's
+      state-major solvers ([`StateMajorDopri8`][ehsjax.StateMajorDopri8] and its
+      siblings: diffrax's methods with the stages laid out for vmapped sweeps);
+      `diffrax-tsit5`, `diffrax-dopri5`, `diffrax-dopri8` and `diffrax-bosh3` run
+      diffrax's own; the rest are diffrax's solvers of those names.
     - Fixed step: give `dt` and leave `rtol`/`atol` as None.
     - Adaptive: give `rtol` and `atol` (PID step-size control); `dt` is then the
       first trial step and `dtmax` caps the step.
@@ -183,7 +189,8 @@ DEFAULT_SOLVER = Solver("dopri8", dt=1e-7, rtol=1e-9, atol=1e-9)
 """The default solver (chosen by measurement, see the benchmarks page)."""
 # A very tight reference for checks (Dopri8 at rtol 1e-12 exhausts even 1e6 steps on
 # the BSC's stiff first 20 ms; Tsit5 at 1e-11 converges, see benchmarks/solver_choice.py).
-REFERENCE_SOLVER = Solver("tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000, scaled=False,
+# diffrax's own Tsit5, so that the reference shares no code with the default's solver.
+REFERENCE_SOLVER = Solver("diffrax-tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000, scaled=False,
                           stall_rate=None)
 """A very tight solver for accuracy checks of the default."""
 

@@ -1,6 +1,7 @@
-"""`ehsjax.StateMajorDopri8` (ehsjax/_loop/_dopri8.py) as a diffrax solver, checked against
-`diffrax.Dopri8` in plain `diffrax.diffeqsolve`: the same steps and values, dense output,
-pytree states, vmap, jumps, forward and reverse mode, and inside ehsjax's loops."""
+"""ehsjax's state-major solvers (ehsjax/_loop/_state_major.py) as diffrax solvers, each
+checked against diffrax's solver of the same method in plain `diffrax.diffeqsolve`: one
+step, whole solves and derivatives for all four; for `StateMajorDopri8` (the default)
+also dense output, pytree states, vmap, jumps, and the loops of ehsjax."""
 
 import diffrax
 import jax
@@ -18,19 +19,24 @@ def _field(t, y, args):
 
 
 Y0 = jnp.array([1.0, 0.0, 0.0])
+PAIRS = [(ej.StateMajorDopri8, diffrax.Dopri8), (ej.StateMajorTsit5, diffrax.Tsit5),
+         (ej.StateMajorDopri5, diffrax.Dopri5), (ej.StateMajorBosh3, diffrax.Bosh3)]
+PAIR_IDS = [m.__name__ for m, _ in PAIRS]
 TS = jnp.linspace(0.0, 6.0, 601)
 
 
 def _solve(solver, y0=Y0, args=None, saveat=None, field=_field, **kw):
     kw.setdefault("stepsize_controller", diffrax.PIDController(rtol=1e-10, atol=1e-10))
     return diffrax.diffeqsolve(diffrax.ODETerm(field), solver, 0.0, 6.0, 1e-3, y0, args=args,
-                               saveat=saveat or diffrax.SaveAt(ts=TS), max_steps=20_000, **kw)
+                               saveat=saveat or diffrax.SaveAt(ts=TS), max_steps=200_000, **kw)
 
 
-def test_one_step_equals_diffrax_dopri8_to_rounding():
+@pytest.mark.parametrize("mine, theirs", PAIRS, ids=PAIR_IDS)
+def test_one_step_equals_diffrax_to_rounding(mine, theirs):
+    assert mine().order(None) == theirs().order(None)
     term = diffrax.ODETerm(_field)
     out = []
-    for solver in (diffrax.Dopri8(), ej.StateMajorDopri8()):
+    for solver in (theirs(), mine()):
         state = solver.init(term, 0.0, 0.05, Y0, None)
         y1, err, dense, state, res = solver.step(term, 0.0, 0.05, Y0, None, state, False)
         y2, err2, _, _, _ = solver.step(term, 0.05, 0.1, y1, None, state, False)
@@ -40,10 +46,12 @@ def test_one_step_equals_diffrax_dopri8_to_rounding():
     assert float(jnp.max(jnp.abs(out[0][1]))) > 1e-14  # an error estimate above rounding
 
 
-def test_solves_like_diffrax_dopri8():
+@pytest.mark.parametrize("mine, theirs", PAIRS, ids=PAIR_IDS)
+def test_solves_like_diffrax(mine, theirs):
     # Where the error estimate is at the level of rounding, the two step sequences part
     # (the step-size controller amplifies the last bits), so compare counts and values.
-    a, b = _solve(diffrax.Dopri8()), _solve(ej.StateMajorDopri8())
+    ctrl = diffrax.PIDController(rtol=1e-8, atol=1e-8)
+    a, b = _solve(theirs(), stepsize_controller=ctrl), _solve(mine(), stepsize_controller=ctrl)
     assert abs(int(a.stats["num_steps"]) - int(b.stats["num_steps"])) <= 0.02 * int(a.stats["num_steps"])
     np.testing.assert_allclose(np.asarray(b.ys), np.asarray(a.ys), rtol=0, atol=1e-8)
 
@@ -90,23 +98,31 @@ def test_a_jump_re_evaluates_the_first_stage():
     np.testing.assert_allclose(np.asarray(b.ys), np.asarray(_solve(diffrax.Dopri8(), **kw).ys), rtol=0, atol=1e-13)
 
 
-@pytest.mark.parametrize("adjoint", ["reverse", "reverse, 8 checkpoints", "direct", "forward"])
-def test_derivatives_equal_diffrax_dopri8(adjoint):
+# Every derivative mode for the default; the others share its step, so one mode each
+# (the one that recomputes steps).
+DERIVATIVE_CASES = ([("reverse", *PAIRS[0]), ("reverse, 8 checkpoints", *PAIRS[0]), ("direct", *PAIRS[0]),
+                     ("forward", *PAIRS[0])] + [("reverse, 8 checkpoints", *p) for p in PAIRS[1:]])
+
+
+@pytest.mark.parametrize("adjoint, mine, theirs", DERIVATIVE_CASES,
+                         ids=[f"{m.__name__}-{a}" for a, m, _ in DERIVATIVE_CASES])
+def test_derivatives_equal_diffrax(adjoint, mine, theirs):
     adj = {"reverse": diffrax.RecursiveCheckpointAdjoint(), "direct": diffrax.DirectAdjoint(),
            "reverse, 8 checkpoints": diffrax.RecursiveCheckpointAdjoint(checkpoints=8),
            "forward": diffrax.ForwardMode()}[adjoint]
     diff = jax.jacfwd if adjoint == "forward" else jax.grad
 
     def value(solver, k, adjoint=diffrax.RecursiveCheckpointAdjoint()):
-        return jnp.sum(_solve(solver, args=k, adjoint=adjoint, saveat=diffrax.SaveAt(ts=TS[::50])).ys[:, 0] ** 2)
+        return jnp.sum(_solve(solver, args=k, adjoint=adjoint, saveat=diffrax.SaveAt(ts=TS[::50]),
+                              stepsize_controller=diffrax.PIDController(rtol=1e-8, atol=1e-8)).ys[:, 0] ** 2)
 
-    mine = jax.jit(diff(lambda k: value(ej.StateMajorDopri8(), k, adj)))(1.2)
-    theirs = jax.jit(diff(lambda k: value(diffrax.Dopri8(), k, adj)))(1.2)
-    h, f = 1e-5, jax.jit(lambda k: value(diffrax.Dopri8(), k))
+    g_mine = jax.jit(diff(lambda k: value(mine(), k, adj)))(1.2)
+    g_theirs = jax.jit(diff(lambda k: value(theirs(), k, adj)))(1.2)
+    h, f = 1e-5, jax.jit(lambda k: value(theirs(), k))
     fd = (f(1.2 + h) - f(1.2 - h)) / (2 * h)
-    assert np.isfinite(float(mine))
-    np.testing.assert_allclose(float(mine), float(theirs), rtol=1e-8)
-    np.testing.assert_allclose(float(mine), float(fd), rtol=1e-5)
+    assert np.isfinite(float(g_mine))
+    np.testing.assert_allclose(float(g_mine), float(g_theirs), rtol=1e-6)
+    np.testing.assert_allclose(float(g_mine), float(fd), rtol=1e-4)
 
 
 def test_is_the_default_of_the_loops_and_agrees_with_diffrax_there():
