@@ -39,7 +39,8 @@ _SOLVERS = {
 # real axis (computed by one step of y' = x y; tests/test_solver.py checks it).
 REAL_STABILITY_BOUNDARY = {"dopri8": 5.16, "tsit5": 3.5, "dopri5": 3.3, "bosh3": 2.51, "heun": 2.0,
                            "ralston": 2.0, "euler": 2.0}
-REAL_STABILITY_BOUNDARY.update({f"diffrax-{m}": REAL_STABILITY_BOUNDARY[m] for m in ("dopri8", "tsit5", "dopri5", "bosh3")})
+REAL_STABILITY_BOUNDARY.update({f"diffrax-{m}": REAL_STABILITY_BOUNDARY[m]
+                                for m in ("dopri8", "tsit5", "dopri5", "bosh3")})
 
 
 class Solver(eqx.Module):
