@@ -107,6 +107,7 @@ def test_reproduce_out_folder(tmp_path, capsys):
     refused(capsys, ["reproduce", "--out", str(tmp_path / "afile")], "afile", "existing file")
     refused(capsys, ["reproduce", "--out", str(tmp_path / "a" / "b")], "does not exist")
     refused(capsys, ["reproduce", "--out", str(tmp_path / "afile" / "b")], "is a file")
+    refused(capsys, ["reproduce", "--out", str(tmp_path / "r"), "--runs-at-once", "0"], "--runs-at-once", "got 0")
     assert listing(tmp_path) == ["afile"]
 
 
@@ -144,6 +145,9 @@ def test_run_reproduce_validates_before_creating_the_folder(tmp_path):
         run_reproduce(out, t1=0.1, reference=SineSumReference(0.6, [0.1], [1.0]))
     with pytest.raises(ValueError, match="does not exist"):
         run_reproduce(tmp_path / "a" / "b", t1=0.1)
+    for bad in (0, -1, 1.5, True, "2"):
+        with pytest.raises(ValueError, match=f"concurrency.*{bad!r}"):
+            run_reproduce(out, t1=0.1, concurrency=bad)
     assert listing(tmp_path) == []
 
 

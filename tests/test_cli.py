@@ -132,6 +132,28 @@ def test_failed_run_writes_strict_json_with_the_umask(tmp_path, capsys):
     assert _no_temp_files(tmp_path) == [] and _no_temp_files(tmp_path / "rep") == []
 
 
+def test_reproduce_runs_controllers_at_once_with_the_same_results(tmp_path):
+    """Runs that overlap (two at a time) give the metrics of runs one at a time; every
+    figure is written (the per-design ones drawn while the other run goes on), as a
+    whole PNG, with no temporary file left."""
+    names = ("pid", "proposed-revised")
+    both = run_reproduce(tmp_path / "both", t1=0.3, controllers=names, concurrency=2, log=lambda *a: None)
+    alone = run_reproduce(tmp_path / "alone", t1=0.3, controllers=names, concurrency=1, figures=False,
+                          log=lambda *a: None)
+    assert both["runs_at_a_time"] == 2 and alone["runs_at_a_time"] == 1
+    assert both["controllers"] == alone["controllers"]
+    assert list(both["controllers"]) == ["pid", "proposed_revised"]
+    pngs = sorted(p.name for p in (tmp_path / "both").glob("*.png"))
+    assert pngs == sorted(["fig2_tracking.png", "fig3_velocity.png", "fig4_load_force.png", "fig5_control.png"]
+                          + [f"fig{k}_{n}_proposed_revised.png" for k, n in
+                             ((6, "estimates"), (7, "theta"), (8, "positive_part"), (9, "approximation"))])
+    for p in (tmp_path / "both").glob("*.png"):
+        data = p.read_bytes()
+        assert data[:8] == b"\x89PNG\r\n\x1a\n" and data[-8:-4] == b"IEND"
+    assert not list((tmp_path / "alone").glob("*.png"))
+    assert _no_temp_files(tmp_path / "both") == []
+
+
 # ---- one CLI grammar ----------------------------------------------------------------------------
 def test_cli_version_help_defaults_and_deprecated_flags(capsys):
     from ehsjax._app._cli import build_parser, main

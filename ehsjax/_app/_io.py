@@ -62,5 +62,17 @@ def _check_parent(p: Path, what: str, creating: str | None = None) -> None:
         raise CLIError(f"{what}: output folder {str(parent)!r} is not writable{tail}")
 
 
+FIGURE_DPI = 110
+
+
 def write_figure(path: str | Path, fig) -> None:
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"), ".png")
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=FIGURE_DPI, format="png"), ".png")
+
+
+def write_bytes(path: str | Path, data: bytes, suffix: str) -> None:
+    """Write `data` to `path` atomically (nothing half-written is left there)."""
+    def write(tmp):
+        with open(tmp, "wb") as f:
+            f.write(data)
+
+    atomic_write(path, write, suffix)

@@ -2,7 +2,10 @@
 
 from __future__ import annotations
 
+import io
+import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -16,12 +19,19 @@ from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon
 from .._plant import PRESET_NOTES, ehs_preset
 from .._plant._base import plant_reference
 from ._inputs import apply_gains
-from ._io import check_output_folder, write_figure, write_json
+from ._io import FIGURE_DPI, check_output_folder, write_bytes, write_json
 
 DEFAULT_T1 = 6.0
 REPRODUCE_CONTROLLERS = ("pid", "bsc", "proposed", "proposed-limited", "proposed-revised", "adrc")
 """The controllers `run_reproduce` compares by default."""
 SAVE_DT = 1e-3  # spacing of the saved trajectories the figures are drawn from [s]
+
+
+def _cores() -> int:
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not on Linux
+        return max(1, os.cpu_count() or 1)
 
 
 def _controllers(names, plant, gains, source=None):
@@ -93,26 +103,25 @@ def prepare_reproduce(out, preset="paper", t1=DEFAULT_T1, gains=None, plant_over
 
 def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1, gains: dict | None = None,
                   plant_overrides: dict | None = None, reference=None, options=DEFAULT_OPTIONS, figures: bool = True,
-                  controllers=REPRODUCE_CONTROLLERS, log=print, gains_source: str | None = None) -> dict:
+                  controllers=REPRODUCE_CONTROLLERS, log=print, gains_source: str | None = None,
+                  concurrency: int | None = None) -> dict:
     """Run the comparison of Section 5, write `metrics.json` and figures into `out`.
 
     `gains` (a gains file's contents, read from `gains_source`) apply to every
     controller that knows the name (a name no controller knows raises). `out` is a
     folder: an existing file or a missing parent is refused, and it is created only
     once every input is validated; every file in it is written atomically.
+    `concurrency`: how many controllers' runs overlap (None: one per CPU core); each
+    run's `wall_time_s` is then measured while others run.
     """
+    if concurrency is not None and (isinstance(concurrency, bool) or not isinstance(concurrency, int)
+                                    or concurrency < 1):
+        raise ValueError(f"concurrency must be an integer >= 1 (or None: one run per core); got {concurrency!r}")
     out, t1, plant, reference, ctrls = prepare_reproduce(out, preset, t1, gains, plant_overrides, reference, options,
                                                          controllers, gains_source)
     out.mkdir(parents=False, exist_ok=True)
-    sims, timings = {}, {}
-    for name, c in ctrls.items():
-        t0 = time.perf_counter()
-        s = simulate(plant, c, reference, t1, options=options, save_dt=min(SAVE_DT, t1))
-        timings[name] = time.perf_counter() - t0
-        s.extra = true_terms_along(plant, c, s)
-        sims[name] = s
-        log(f"  {name:17s} {RESULT_CODES[s.result].split(':')[0]:8s} ({s.stats['num_steps']} steps, "
-            f"{timings[name]:.1f} s incl. compile)")
+    at_once = min(len(ctrls), concurrency if concurrency is not None else _cores())
+    sims, timings, pngs, t_all = _runs(plant, ctrls, reference, t1, options, at_once, figures, preset, log)
     first = next(iter(sims.values()))
     metrics = {
         "preset": preset,
@@ -127,33 +136,82 @@ def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1
         "controller_notes": {k: CONTROLLER_NOTES[k] for k in sims},
         "paper": dict(PAPER_REPORTED),
         "wall_time_s": timings,
+        "runs_at_a_time": at_once,
+        "wall_time_s_all_runs": t_all,
     }
     write_json(out / "metrics.json", metrics)
     if figures:
-        _figures(out, sims, {k: c.estimates_state for k, c in ctrls.items()}, preset)
+        pngs = {**_comparison_figures(sims, preset), **pngs}
+        for fname, png in pngs.items():
+            write_bytes(out / fname, png, ".png")
     return metrics
 
 
-def _figures(out: Path, sims: dict, estimates: dict, preset: str):
+def _runs(plant, ctrls, reference, t1, options, at_once, figures, preset, log):
+    """Every controller's run, `at_once` at a time: `(sims, wall times, the observer
+    figures as PNG bytes, wall time of all runs)`, logged in the controllers' order."""
+    sims, timings, pngs = {}, {}, {}
+
+    def one(name):
+        t0 = time.perf_counter()
+        s = simulate(plant, ctrls[name], reference, t1, options=options, save_dt=min(SAVE_DT, t1))
+        s.extra = true_terms_along(plant, ctrls[name], s)
+        return s, time.perf_counter() - t0
+
+    # Each controller is its own program: most of a run's first call is tracing and
+    # compiling it, which XLA does outside Python's lock, so runs of different
+    # controllers overlap on the cores (results are the same as one at a time).
+    t_all = time.perf_counter()
+    with ThreadPoolExecutor(max_workers=at_once) as pool:
+        futures = {name: pool.submit(one, name) for name in ctrls}
+        try:
+            for name, fut in futures.items():
+                s, timings[name] = fut.result()
+                sims[name] = s
+                if figures and ctrls[name].estimates_state:
+                    # drawn here, while the other runs go on; written once all are done
+                    pngs.update(_design_figures(s, name, preset))
+                log(f"  {name:17s} {RESULT_CODES[s.result].split(':')[0]:8s} ({s.stats['num_steps']} steps, "
+                    f"{timings[name]:.1f} s incl. compile" + (f", {at_once} runs at a time)" if at_once > 1 else ")"))
+        except BaseException:
+            for fut in futures.values():
+                fut.cancel()
+            raise
+    return sims, timings, pngs, time.perf_counter() - t_all
+
+
+def _png(fig) -> bytes:
     import matplotlib.pyplot as plt
 
+    buf = io.BytesIO()
+    try:
+        fig.savefig(buf, dpi=FIGURE_DPI, format="png")
+    finally:
+        plt.close(fig)
+    return buf.getvalue()
+
+
+def _comparison_figures(sims: dict, preset: str) -> dict:
+    """Figs. 2-5 over every run, as PNG bytes by file name."""
     from . import _paper_figures as paper
 
-    figs = {
-        "fig2_tracking.png": paper.fig_tracking(sims, preset),
-        "fig3_velocity.png": paper.fig_velocity(sims, preset),
-        "fig4_load_force.png": paper.fig_force(sims, preset),
-        "fig5_control.png": paper.fig_control(sims, preset),
+    return {
+        "fig2_tracking.png": _png(paper.fig_tracking(sims, preset)),
+        "fig3_velocity.png": _png(paper.fig_velocity(sims, preset)),
+        "fig4_load_force.png": _png(paper.fig_force(sims, preset)),
+        "fig5_control.png": _png(paper.fig_control(sims, preset)),
     }
-    prop = {k: s for k, s in sims.items() if estimates[k]}
-    # The observer/network figures (Figs. 6-9) for every design with an NDSO, the literal one included:
-    # its figures end with an x where the run stopped.
-    for name, s in prop.items():
-        tag = name.replace("-", "_")
-        figs[f"fig6_estimates_{tag}.png"] = paper.fig_estimates(s, name, preset)
-        figs[f"fig7_theta_{tag}.png"] = paper.fig_theta(s, name, preset)
-        figs[f"fig8_positive_part_{tag}.png"] = paper.fig_positive_part(s, name, preset)
-        figs[f"fig9_approximation_{tag}.png"] = paper.fig_approximation(s, name, preset)
-    for fname, fig in figs.items():
-        write_figure(out / fname, fig)
-        plt.close(fig)
+
+
+def _design_figures(s, name: str, preset: str) -> dict:
+    """The observer/network figures (Figs. 6-9) of one design with an NDSO, the literal
+    one included (its figures end with an x where the run stopped), as PNG bytes."""
+    from . import _paper_figures as paper
+
+    tag = name.replace("-", "_")
+    return {
+        f"fig6_estimates_{tag}.png": _png(paper.fig_estimates(s, name, preset)),
+        f"fig7_theta_{tag}.png": _png(paper.fig_theta(s, name, preset)),
+        f"fig8_positive_part_{tag}.png": _png(paper.fig_positive_part(s, name, preset)),
+        f"fig9_approximation_{tag}.png": _png(paper.fig_approximation(s, name, preset)),
+    }

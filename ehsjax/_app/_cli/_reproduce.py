@@ -33,6 +33,8 @@ def add_arguments(p):
     p.add_argument("--out", default="reproduce_out", help="output FOLDER (metrics.json and the figures)")
     p.add_argument("--t1", type=float, default=DEFAULT_T1, help=f"horizon [s] (default {DEFAULT_T1:g})")
     p.add_argument("--no-figures", action="store_true", help="metrics only")
+    p.add_argument("--runs-at-once", type=int, default=None,
+                   help="how many controllers' runs overlap (default: one per CPU core; 1: one at a time)")
 
 
 @dataclass(frozen=True)
@@ -40,7 +42,7 @@ class ReproduceRequest:
     """Every checked input of `ehsjax reproduce`: the output folder `out`, the resolved
     `preset`, the horizon `t1`, the `gains` (a gains file's contents, from
     `gains_source`), the plant `overrides`, the `reference` (None: the paper's), the
-    `options`, `figures`, `quiet`."""
+    `options`, `figures`, `quiet`, `runs_at_once` (None: one per core)."""
 
     out: str
     preset: str
@@ -52,6 +54,7 @@ class ReproduceRequest:
     options: Options
     figures: bool
     quiet: bool
+    runs_at_once: int | None = None
 
 
 def reproduce_request(args) -> ReproduceRequest:
@@ -62,6 +65,9 @@ def reproduce_request(args) -> ReproduceRequest:
         raise CLIError(f"--plant-model does not apply to reproduce (Section 5 is run on the paper's EHS model); "
                        f"got --plant-model {args.plant_model!r}")
     check_output_folder(args.out, "--out")
+    at_once = getattr(args, "runs_at_once", None)
+    if at_once is not None and at_once < 1:
+        raise CLIError(f"--runs-at-once must be an integer >= 1; got {at_once}")
     t1 = check_t1(args.t1)
     preset = "paper" if args.preset is None else args.preset
     gains = load_gains(args.gains) if args.gains else None
@@ -75,7 +81,7 @@ def reproduce_request(args) -> ReproduceRequest:
                  batch=len(REPRODUCE_CONTROLLERS))
     prepare_reproduce(args.out, preset, t1, gains, overrides, ref, options, gains_source=args.gains)
     return ReproduceRequest(args.out, preset, t1, gains, args.gains, overrides, ref, options,
-                            not args.no_figures, bool(args.quiet))
+                            not args.no_figures, bool(args.quiet), at_once)
 
 
 def run(args) -> int:
@@ -86,7 +92,7 @@ def _execute(req: ReproduceRequest) -> int:
     """Run the checked request: Section 5's runs, metrics.json and the figures."""
     print(f"ehsjax reproduce: preset {req.preset!r}, t1 = {req.t1:g} s, writing to {req.out}/")
     metrics = run_reproduce(req.out, req.preset, req.t1, req.gains, req.overrides, req.reference, req.options,
-                            figures=req.figures, gains_source=req.gains_source,
+                            figures=req.figures, gains_source=req.gains_source, concurrency=req.runs_at_once,
                             log=(lambda *a, **k: None) if req.quiet else print)
     print()
     print(format_reproduce(metrics))
