@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import io
-import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
+import jax
 import numpy as np
 
 from .._core._reference import paper_reference
@@ -25,13 +25,6 @@ DEFAULT_T1 = 6.0
 REPRODUCE_CONTROLLERS = ("pid", "bsc", "proposed", "proposed-limited", "proposed-revised", "adrc")
 """The controllers `run_reproduce` compares by default."""
 SAVE_DT = 1e-3  # spacing of the saved trajectories the figures are drawn from [s]
-
-
-def _cores() -> int:
-    try:
-        return max(1, len(os.sched_getaffinity(0)))
-    except AttributeError:  # not on Linux
-        return max(1, os.cpu_count() or 1)
 
 
 def _controllers(names, plant, gains, source=None):
@@ -111,16 +104,17 @@ def run_reproduce(out: str | Path, preset: str = "paper", t1: float = DEFAULT_T1
     controller that knows the name (a name no controller knows raises). `out` is a
     folder: an existing file or a missing parent is refused, and it is created only
     once every input is validated; every file in it is written atomically.
-    `concurrency`: how many controllers' runs overlap (None: one per CPU core); each
+    `concurrency`: how many controllers' runs overlap (None: one per local device, which
+    on a CPU is one per core, see `EHSJAX_HOST_DEVICES`); each
     run's `wall_time_s` is then measured while others run.
     """
     if concurrency is not None and (isinstance(concurrency, bool) or not isinstance(concurrency, int)
                                     or concurrency < 1):
-        raise ValueError(f"concurrency must be an integer >= 1 (or None: one run per core); got {concurrency!r}")
+        raise ValueError(f"concurrency must be an integer >= 1 (or None: one run per device); got {concurrency!r}")
     out, t1, plant, reference, ctrls = prepare_reproduce(out, preset, t1, gains, plant_overrides, reference, options,
                                                          controllers, gains_source)
     out.mkdir(parents=False, exist_ok=True)
-    at_once = min(len(ctrls), concurrency if concurrency is not None else _cores())
+    at_once = min(len(ctrls), concurrency if concurrency is not None else jax.local_device_count())
     sims, timings, pngs, t_all = _runs(plant, ctrls, reference, t1, options, at_once, figures, preset, log)
     first = next(iter(sims.values()))
     metrics = {

@@ -34,7 +34,8 @@ def add_arguments(p):
     p.add_argument("--t1", type=float, default=DEFAULT_T1, help=f"horizon [s] (default {DEFAULT_T1:g})")
     p.add_argument("--no-figures", action="store_true", help="metrics only")
     p.add_argument("--runs-at-once", type=int, default=None,
-                   help="how many controllers' runs overlap (default: one per CPU core; 1: one at a time)")
+                   help="how many controllers' runs overlap (default: one per device, on a CPU one per core; "
+                        "1: one at a time)")
 
 
 @dataclass(frozen=True)
