@@ -13,13 +13,12 @@ dense output, with diffrax's Tsit5 at `--adjoint-rtol` and the step capped at 0.
 its real-axis stability limit over the Jacobian's fastest rate at `t = 0`. The
 gradient is `mu(0) + lambda(0)^T dz0/dtheta`.
 
-    python benchmarks/continuous_adjoint.py --t1 1 --json OUT.json
+    python benchmarks/continuous_adjoint.py --t1 1 --repeat 3 --json docs/continuous_adjoint.json
 """
 
 from __future__ import annotations
 
 import argparse
-import time
 
 import diffrax
 import jax
@@ -28,7 +27,7 @@ import numpy as np
 from jax.flatten_util import ravel_pytree
 
 import ehsjax as ej
-from _common import check_json_path, emit, log, machine_record, make_loop, SWEPT
+from _common import SWEPT, check_json_path, emit, interleaved, log, machine_record, make_loop
 from ehsjax.lowlevel import configure, resolve
 
 TSIT5_BOUNDARY = 3.5  # real-axis stability limit of Tsit5 (ehsjax's table)
@@ -86,7 +85,7 @@ def forward(parts, v, t1, dense: bool):
     return jnp.where(ok, jnp.log(q / (t1 / 2)), jnp.nan), (s1, s2)
 
 
-def adjoint_gradient(parts, v, t1, rtol: float):
+def adjoint_gradient(parts, v, t1, rtol: float, cap: float):
     J, (s1, s2) = forward(parts, v, t1, dense=True)
     z0, f, e = parts(v)
     n = z0.shape[0]
@@ -95,9 +94,6 @@ def adjoint_gradient(parts, v, t1, rtol: float):
 
     def f_theta(t, z, vv):
         return parts(vv)[1](t, z)
-
-    rate = jnp.max(jnp.abs(jnp.linalg.eigvals(jax.jacfwd(lambda z: f(0.0, z))(z0))))
-    cap = 0.9 * TSIT5_BOUNDARY / jax.lax.stop_gradient(rate)
 
     def back(sol, with_source):
         def rhs(t, s, args):
@@ -126,22 +122,11 @@ def adjoint_gradient(parts, v, t1, rtol: float):
     return J, grad, n1 + n2
 
 
-def _timed(fn, repeat):
-    fn()  # compile
-    best = None
-    for _ in range(repeat):
-        c, w = time.process_time(), time.perf_counter()
-        out = jax.block_until_ready(fn())
-        c, w = time.process_time() - c, time.perf_counter() - w
-        best = (c, w) if best is None or c < best[0] else best
-    return out, best
-
-
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--loop", default="proposed-revised", choices=["proposed-revised"])
     ap.add_argument("--t1", type=float, default=1.0)
-    ap.add_argument("--adjoint-rtol", default="1e-6,1e-8")
+    ap.add_argument("--adjoint-rtol", default="1e-4,1e-6")
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -150,36 +135,43 @@ def main():
     t1 = args.t1
     doc = {"machine": machine_record(), "loop": args.loop, "t1": t1, "gains": names,
            "forward_solver": ej.DEFAULT_SOLVER.describe(), "rows": {}}
+    z0, f, _ = parts(v0)
+    rate = float(np.max(np.abs(np.linalg.eigvals(np.asarray(jax.jacfwd(lambda z: f(0.0, z))(z0))))))
+    cap = 0.9 * TSIT5_BOUNDARY / rate
+    doc["backward_step_cap"] = {"fastest_rate_of_the_jacobian_at_t0_per_s": rate, "cap_s": cap,
+                                "fewest_backward_steps_the_cap_allows": t1 / cap}
     fwd = jax.jit(lambda v: forward(parts, v, t1, dense=False)[0])
     rev = jax.jit(jax.value_and_grad(lambda v: forward(parts, v, t1, dense=False)[0]))
-    J, (cpu_f, wall_f) = _timed(lambda: fwd(v0), args.repeat)
-    log(f"forward: {cpu_f:.3f} s CPU")
-    (Jr, g_rev), (cpu_r, wall_r) = _timed(lambda: rev(v0), args.repeat)
-    log(f"reverse mode through the solver: {cpu_r:.3f} s CPU")
+    rtols = [float(x) for x in args.adjoint_rtol.split(",")]
+    adjs = {rt: jax.jit(lambda v, rt=rt: adjoint_gradient(parts, v, t1, rt, cap)) for rt in rtols}
+    fns = {"forward": lambda: fwd(v0), "reverse": lambda: rev(v0),
+           **{rt: (lambda rt=rt: adjs[rt](v0)) for rt in rtols}}
+    res = interleaved(fns, args.repeat, "gradient")
+    best = {k: (min(r["cpu_s"]), min(r["wall_s"])) for k, r in res.items()}
+    J, (cpu_f, wall_f) = res["forward"]["out"], best["forward"]
+    (_, g_rev), (cpu_r, wall_r) = res["reverse"]["out"], best["reverse"]
     # central differences, relative step 1e-4 per gain
     h = 1e-4 * np.abs(np.asarray(v0))
     g_fd = np.array([(float(fwd(v0.at[i].add(h[i]))) - float(fwd(v0.at[i].add(-h[i])))) / (2 * h[i])
                      for i in range(len(names))])
+
+    def rel_diff(g):
+        return float(np.max(np.abs(np.asarray(g) - g_fd)) / np.max(np.abs(g_fd)))
+
     doc["rows"]["forward (the cost, default solver)"] = {"cpu_s": cpu_f, "wall_s": wall_f, "J": float(J)}
     doc["rows"]["reverse mode through the solver"] = {
         "cpu_s": cpu_r, "wall_s": wall_r, "over_forward_cpu": cpu_r / cpu_f,
-        "max_rel_diff_vs_central_differences": float(np.max(np.abs(np.asarray(g_rev) - g_fd)) / np.max(np.abs(g_fd)))}
-    for rt in [float(x) for x in args.adjoint_rtol.split(",")]:
-        adj = jax.jit(lambda v, rt=rt: adjoint_gradient(parts, v, t1, rt))
-        (Ja, g_adj, nb), (cpu_a, wall_a) = _timed(lambda: adj(v0), args.repeat)
-        g_adj = np.asarray(g_adj)
-        row = doc["rows"][f"continuous adjoint, backward Tsit5 at rtol {rt:.0e}"] = {
+        "max_rel_diff_vs_central_differences": rel_diff(g_rev)}
+    for rt in rtols:
+        (_, g_adj, nb), (cpu_a, wall_a) = res[rt]["out"], best[rt]
+        doc["rows"][f"continuous adjoint, backward Tsit5 at rtol {rt:.0e}"] = {
             "cpu_s": cpu_a, "wall_s": wall_a, "over_forward_cpu": cpu_a / cpu_f, "backward_steps": int(nb),
-            "max_rel_diff_vs_central_differences": float(np.max(np.abs(g_adj - g_fd)) / np.max(np.abs(g_fd))),
-            "relative_sensitivities": (g_adj * np.asarray(v0)).tolist()}
+            "max_rel_diff_vs_central_differences": rel_diff(g_adj),
+            "relative_sensitivities": (np.asarray(g_adj) * np.asarray(v0)).tolist()}
         log(f"adjoint rtol {rt:g}: {cpu_a:.3f} s CPU ({cpu_a / cpu_f:.2f}x forward), {int(nb)} backward steps, "
-            f"rel diff vs FD {row['max_rel_diff_vs_central_differences']:.2e}")
+            f"rel diff vs FD {rel_diff(g_adj):.2e}")
     doc["central_differences_relative_sensitivities"] = (g_fd * np.asarray(v0)).tolist()
-    z0, f, _ = parts(v0)
-    rate = float(np.max(np.abs(np.linalg.eigvals(np.asarray(jax.jacfwd(lambda z: f(0.0, z))(z0))))))
-    doc["backward_step_cap"] = {"fastest_rate_of_the_jacobian_at_t0_per_s": rate,
-                                "cap_s": 0.9 * TSIT5_BOUNDARY / rate,
-                                "fewest_backward_steps_the_cap_allows": t1 / (0.9 * TSIT5_BOUNDARY / rate)}
+    doc["timing"] = f"best of {args.repeat} warm rounds, the four calls interleaved"
     emit(doc, args.json)
 
 
