@@ -139,6 +139,7 @@ from ._batch._distributed import process_share as process_share
 from ._batch._tune import tune as tune
 from ._batch._tune import TuneResult as TuneResult
 from ._batch._tune import CostWeights as CostWeights
+from ._batch._tune import ExponentialAdjoint as ExponentialAdjoint
 from ._batch._tune import DEFAULT_TUNE_PARAMS as DEFAULT_TUNE_PARAMS
 from ._batch._generalise import evaluate_generalisation as evaluate_generalisation
 from ._batch._robust_tune import tune_robust as tune_robust

@@ -43,14 +43,14 @@ def test_step_cap_from_the_fastest_controller_rate():
 
 
 def test_controller_stiffness_is_the_filter_rate():
-    from ehsjax._loop._continuous import _scaled_terms, controller_stiffness
+    from ehsjax._loop._continuous import scaled_terms, controller_stiffness
     from ehsjax._loop._state import initial, packing
 
     plant = ej.ehs_preset("paper")
     c = ej.make_controller("proposed-revised", plant)
     ref = ej.paper_reference()
     pack = packing(plant, c, ref, True)
-    field = _scaled_terms(pack)[0]
+    field = scaled_terms(pack)[0]
     z0 = pack.scale(initial(plant, c, ref))
     import equinox as eqx
 

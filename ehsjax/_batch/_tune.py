@@ -12,6 +12,7 @@ import dataclasses
 import time
 from typing import NamedTuple
 
+import diffrax
 import equinox as eqx
 import jax
 import jax.numpy as jnp
@@ -20,6 +21,7 @@ import numpy as np
 from .._certificate import margins_of
 from .._core._result import Result
 from .._core._validate import check_integer, check_real
+from ._adjoint import ExponentialAdjoint, adjoint_rollout, describe_adjoint
 from .._loop._continuous import rollout
 from .._loop._options import Bounds, Options, check_horizon, metric_grid
 from .._loop._sampled_loop import SampledLoop
@@ -103,12 +105,16 @@ def rollout_terms(plant, controller, addresses, values, reference, t1, ts, optio
                   sampled=None):
     """`(tracking, effort, chattering, rms, ceiling, ok)` of one rollout with `values` set
     at `addresses` (from `resolve`; traceable, differentiable; `ceiling` is the best-Q observer-margin ceiling of (72),
-    0 for controllers without an NDSO design). `adjoint`: diffrax's (default recursive
-    checkpointing; `diffrax.ForwardMode()` for `jax.jacfwd`). `sampled`: a checked
+    0 for controllers without an NDSO design). `adjoint`: a diffrax adjoint (default recursive
+    checkpointing; `diffrax.ForwardMode()` for `jax.jacfwd`), or an
+    [`ExponentialAdjoint`][ehsjax.ExponentialAdjoint] (the loop's continuous adjoint;
+    `ts` must then be concrete). `sampled`: a checked
     [`SampledLoop`][ehsjax.SampledLoop] to run the digital sampled loop instead (its own
     grid replaces `ts`; `adjoint` does not apply)."""
     p, c = configure(plant, controller, addresses, values)
-    if sampled is None:
+    if sampled is None and isinstance(adjoint, ExponentialAdjoint):
+        em, code = adjoint_rollout(plant, controller, addresses, values, reference, t1, ts, options, adjoint)
+    elif sampled is None:
         _, em, code, _ = rollout(p, c, reference, t1, None, ts, options, adjoint=adjoint)
     else:
         ts, em, code = sampled.rollout(p, c, reference, t1, options)
@@ -162,6 +168,7 @@ def tune(
     options: Options = TUNE_OPTIONS,
     log=None,
     sampled: SampledLoop | None = None,
+    adjoint=None,
 ) -> TuneResult:
     """Tune `params` of `controller` on `plant` tracking `reference` over `[0, t1]`.
 
@@ -180,6 +187,14 @@ def tune(
     the gains), and the gradients flow through the sample scan. Default: the
     continuous rollout.
 
+    `adjoint`: how the gradient of the continuous rollout is computed. The default
+    (None, `diffrax.RecursiveCheckpointAdjoint()`) differentiates through the solver's
+    steps in reverse mode: the exact gradient of the computed rollout, about 7x a forward
+    run. An [`ExponentialAdjoint`][ehsjax.ExponentialAdjoint] solves the loop's
+    continuous adjoint backwards along the forward solve instead, in about 2x a forward
+    run, to an accuracy that depends on the loop (measured on the benchmarks page); any
+    other diffrax adjoint is passed to the solve. It does not apply to `sampled`.
+
     **Returns:** a [`TuneResult`][] with the gains, the history (cost, steady RMS
     error, observer-margin ceiling, rejections and non-finite gradients of finite
     rollouts per iteration) and `meta` (solver, horizon, windows, weights, wall time,
@@ -188,7 +203,7 @@ def tune(
     """
     problem = _checked_problem(plant, controller, params, reference, t1, steps=steps, starts=starts, spread=spread,
                                seed=seed, learning_rate=learning_rate, weights=weights, options=options,
-                               sampled=sampled)
+                               sampled=sampled, adjoint=adjoint)
     cost_fn, norms = _normalised_cost(problem)
     return _descend(problem, cost_fn, norms, log)
 
@@ -209,6 +224,15 @@ class _Problem(NamedTuple):
     spread: float
     seed: int
     learning_rate: float
+    adjoint: object  # ExponentialAdjoint or a diffrax adjoint
+
+
+def check_adjoint(adjoint):
+    """`adjoint` checked: None, an `ExponentialAdjoint` or a `diffrax.AbstractAdjoint`."""
+    if adjoint is not None and not isinstance(adjoint, ExponentialAdjoint | diffrax.AbstractAdjoint):
+        raise ValueError("adjoint must be an ehsjax.ExponentialAdjoint or a diffrax adjoint (e.g. "
+                         f"diffrax.RecursiveCheckpointAdjoint()); got adjoint={adjoint!r}")
+    return adjoint
 
 
 def check_weights(weights) -> CostWeights:
@@ -224,7 +248,7 @@ def check_weights(weights) -> CostWeights:
 
 
 def _checked_problem(plant, controller, params, reference, t1, *, steps, starts, spread, seed, learning_rate,
-                     weights, options, sampled) -> _Problem:
+                     weights, options, sampled, adjoint) -> _Problem:
     """Every input of `tune` checked (before anything is compiled), and the starts drawn."""
     reference = plant_reference(plant, reference)
     t1 = check_horizon(t1)
@@ -234,6 +258,7 @@ def _checked_problem(plant, controller, params, reference, t1, *, steps, starts,
     spread = check_real("spread", spread, lo=0.0, hi=1.0, hi_open=True)
     learning_rate = check_real("learning_rate", learning_rate, lo=0.0, lo_open=True)
     weights = check_weights(weights)
+    adjoint = check_adjoint(adjoint)
     names = default_tune_params(controller) if params is None else params
     gains = tuned_gains(plant, controller, names)
     check_loop(plant, controller, reference)
@@ -247,7 +272,7 @@ def _checked_problem(plant, controller, params, reference, t1, *, steps, starts,
             raise ValueError(f"sampled must be an ehsjax.SampledLoop or None; got sampled={sampled!r}")
         sampled = sampled.checked(plant, controller, reference, t1)
     return _Problem(plant, controller, reference, t1, gains, np.stack(inits), without_bounds(options), sampled,
-                    weights, steps, spread, seed, learning_rate)
+                    weights, steps, spread, seed, learning_rate, adjoint)
 
 
 def _normalised_cost(pb: _Problem):
@@ -261,7 +286,7 @@ def _normalised_cost(pb: _Problem):
     def evaluate(w):
         v = to_constrained(w, lows)
         return rollout_terms(pb.plant, pb.controller, pb.gains.addresses, v, pb.reference, pb.t1, ts, pb.options,
-                             steady, wt.term(), sampled=pb.sampled)
+                             steady, wt.term(), sampled=pb.sampled, adjoint=pb.adjoint)
 
     tr0, ef0, ch0, _, ceil0, ok0 = jax.jit(jax.vmap(evaluate))(to_unconstrained(pb.inits, lows))
     if not bool(ok0[0]):
@@ -331,6 +356,8 @@ def _tune_meta(pb: _Problem, norms, wall, best_cost, stopped, hist, events) -> d
         "weights": dataclasses.asdict(pb.weights),
         "normalisation_at_initial_guess": dict(zip(("tracking", "effort", "chattering", "margin"), norms, strict=True)),
         "optimiser": describe_optimiser(pb.learning_rate),
+        "gradient": "sampled loop: reverse mode through the sample scan" if pb.sampled is not None
+        else describe_adjoint(pb.adjoint),
         "steps": pb.steps,
         "starts": pb.inits.shape[0],
         "spread": pb.spread,

@@ -65,7 +65,7 @@ def _error_and_u(t, y, args):
     return jnp.stack([e, u])
 
 
-def _scaled_terms(pack: Packing):
+def scaled_terms(pack: Packing):
     """The vector field, the `(e, u)` output and the flat state in the coordinates `z = y / S`."""
 
     def field(t, z, args):
@@ -127,14 +127,29 @@ def rollout(plant, controller, reference, t1, ts_save, ts_metric, options: Optio
     `(e, u)` pairs on `ts_metric`, `code` the result code (`ehsjax.RESULT_CODES`).
     `t1` may be traced when `max_steps` is given.
     """
+
+    def subs(error_and_u, state):
+        out = [diffrax.SubSaveAt(ts=ts_metric, fn=error_and_u)]
+        if ts_save is not None:
+            out.append(diffrax.SubSaveAt(ts=ts_save, fn=state))
+        return out
+
+    sol, pack = solve_loop(plant, controller, reference, t1, subs, options, adjoint, max_steps)
+    em = sol.ys[0]
+    code = loop_code(sol, em, options)
+    ys_save = jax.vmap(pack.unravel)(sol.ys[1]) if ts_save is not None else None
+    stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
+    return ys_save, em, code, stats
+
+
+def solve_loop(plant, controller, reference, t1, subs, options: Options, adjoint=None, max_steps: int | None = None):
+    """The loop's one `diffrax.diffeqsolve` on the flat scaled state: `(solution, packing)`.
+    `subs(error_and_u, state)` gives the `diffrax.SubSaveAt`s to save."""
     solver, bounds = options.solver, options.bounds
     pack = packing(plant, controller, reference, solver.scaled)
     z0 = pack.scale(initial(plant, controller, reference))
     args = (plant, controller, reference, pack.S)
-    field, error_and_u, state = _scaled_terms(pack)
-    subs = [diffrax.SubSaveAt(ts=ts_metric, fn=error_and_u)]
-    if ts_save is not None:
-        subs.append(diffrax.SubSaveAt(ts=ts_save, fn=state))
+    field, error_and_u, state = scaled_terms(pack)
     p = int(np.size(plant.initial_state()))
     dsolver, ctrl = solver.build(controller_stiffness(field, z0, args, p) if solver.caps_step else None)
     sol = diffrax.diffeqsolve(
@@ -145,21 +160,24 @@ def rollout(plant, controller, reference, t1, ts_save, ts_metric, options: Optio
         dt0=solver.dt,
         y0=z0,
         args=args,
-        saveat=diffrax.SaveAt(subs=subs),
+        saveat=diffrax.SaveAt(subs=subs(error_and_u, state)),
         stepsize_controller=ctrl,
         event=_divergence_event(bounds, p) if bounds.enabled else None,
         max_steps=solver.steps_budget(float(t1)) if max_steps is None else max_steps,
         throw=False,
         adjoint=adjoint if adjoint is not None else diffrax.RecursiveCheckpointAdjoint(),
     )
-    em = sol.ys[0]
+    return sol, pack
+
+
+def loop_code(sol, em, options: Options):
+    """The result code of a loop's solve: the solver's, or `DIVERGED` where a saved `u`
+    passes the bounds' `|u|` limit."""
     code = result_code(sol.result)
-    if bounds.enabled:
-        too_large = jnp.any(jnp.abs(em[:, 1]) > bounds.u_bound)
+    if options.bounds.enabled:
+        too_large = jnp.any(jnp.abs(em[:, 1]) > options.bounds.u_bound)
         code = jnp.where((code == SUCCESS) & too_large, DIVERGED, code)
-    ys_save = jax.vmap(pack.unravel)(sol.ys[1]) if ts_save is not None else None
-    stats = {k: sol.stats[k] for k in ("num_steps", "num_accepted_steps", "num_rejected_steps")}
-    return ys_save, em, code, stats
+    return code
 
 
 def _mask_failed_rows(tree, ok_rows, fill):

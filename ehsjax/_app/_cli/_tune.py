@@ -11,6 +11,7 @@ import numpy as np
 
 from ..._batch._generalise import evaluate_generalisation
 from ..._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, default_tune_params, tune
+from ..._batch._adjoint import ExponentialAdjoint, describe_adjoint
 from ..._batch._tuning_setup import tuned_gains
 from ..._certificate import certify
 from ..._loop._options import Options
@@ -59,6 +60,12 @@ def add_arguments(p):
     p.add_argument("--w-margin", type=float, default=1.0, help="weight of the margin term (CostWeights.margin)")
     p.add_argument("--tracking-term", default="ise", choices=("ise", "iae", "itae"),
                    help="tracking term of the cost over the steady window (CostWeights.tracking_term)")
+    p.add_argument("--gradient", default="reverse", choices=("reverse", "adjoint"),
+                   help="reverse: reverse mode through the solver's steps (exact for the computed rollout); "
+                        "adjoint: the loop's continuous adjoint (ehsjax.ExponentialAdjoint, about 3x faster, "
+                        "approximate)")
+    p.add_argument("--adjoint-dt", type=float, default=None,
+                   help="longest step of --gradient adjoint [s] (default 2.5e-4)")
     p.add_argument("--no-evaluate", action="store_true", help="skip the held-out / perturbed-plant table")
     p.add_argument("--perturb", default=None,
                    help="comma-separated plant parameters the held-out / perturbed-plant table sets to 1 -+ 0.2 "
@@ -100,6 +107,7 @@ class TuneRequest:
     weights: CostWeights
     evaluate: bool
     perturbed: tuple[str, ...] | None
+    adjoint: ExponentialAdjoint | None
     evaluate_options: Options
     out: str
     plot: str | None
@@ -149,7 +157,19 @@ def tune_request(args) -> TuneRequest:
     evaluate = not args.no_evaluate
     perturbed = _perturbed(args.perturb, evaluate, loop.plant)
     return TuneRequest(common, tuple(names), args.steps, args.starts, args.seed, args.learning_rate, weights,
-                       evaluate, perturbed, options_from(args), args.out, args.plot, bool(args.quiet))
+                       evaluate, perturbed, _adjoint(args), options_from(args), args.out, args.plot, bool(args.quiet))
+
+
+def _adjoint(args) -> ExponentialAdjoint | None:
+    """The gradient of `--gradient` / `--adjoint-dt` (None: reverse mode)."""
+    if args.gradient == "reverse":
+        if args.adjoint_dt is not None:
+            raise CLIError("--adjoint-dt sets the step of --gradient adjoint; drop it or add --gradient adjoint")
+        return None
+    try:
+        return ExponentialAdjoint() if args.adjoint_dt is None else ExponentialAdjoint(args.adjoint_dt)
+    except ValueError:
+        raise CLIError(f"--adjoint-dt must be a finite number > 0 [s]; got {args.adjoint_dt!r}") from None
 
 
 def _checked_names(params, plant, controller) -> list[str]:
@@ -186,9 +206,9 @@ def _execute(req: TuneRequest) -> int:
     c = req.common
     names = list(req.names)
     print(f"ehsjax tune: {c.controller_name!r} on preset {c.preset!r}, tuning {names}, t1 = {c.t1:g} s, "
-          f"{req.steps} steps x {req.starts} start(s)")
+          f"{req.steps} steps x {req.starts} start(s); gradient: {describe_adjoint(req.adjoint)}")
     res = tune(c.plant, c.controller, names, c.reference, c.t1, steps=req.steps, starts=req.starts, seed=req.seed,
-               learning_rate=req.learning_rate, weights=req.weights, options=c.options, log=print)
+               learning_rate=req.learning_rate, weights=req.weights, options=c.options, log=print, adjoint=req.adjoint)
     if res.meta.get("stopped"):
         print(f"ehsjax tune: error: {res.meta['stopped']}; nothing written (rerun with a smaller --learning-rate)",
               file=sys.stderr)

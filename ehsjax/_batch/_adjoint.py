@@ -1,0 +1,201 @@
+"""Gradients of a loop's metric-grid samples by its continuous adjoint.
+
+Reverse mode through an adaptive solve retraces every stage of every step backwards.
+`ExponentialAdjoint` instead takes the forward solve's states at the metric grid and at
+the midpoints of a node grid no coarser than `dt`, and solves the loop's adjoint
+equations backwards on that grid, linearised along the forward trajectory:
+
+    lambda' = -(df/dz)^T lambda,   mu' = -(df/dtheta)^T lambda,
+
+with `df/dz` and `df/dtheta` frozen at each interval's midpoint (the exponential midpoint
+rule: each interval's propagator is one matrix exponential, so the loop's stiff modes
+decay as they do, at any step), and the cost's sensitivity to each sample added to
+`lambda` as a jump where the sample was taken. The gradient is
+`mu(0) + lambda(0)^T dz0/dtheta` plus the samples' direct dependence on `theta`.
+
+The Jacobians at every midpoint and the exponentials of every interval are computed as
+one batch each; only the matrix-vector products run in sequence. The answer approximates
+the exact gradient of the loop, not the gradient of the solver's arithmetic: its error
+falls as the square of `dt` and is checked against central differences in the tests.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import diffrax
+import equinox as eqx
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from .._loop._continuous import loop_code, scaled_terms, solve_loop
+from .._loop._options import Options
+from .._loop._state import initial, packing
+from ._params import configure
+
+
+class ExponentialAdjoint(eqx.Module):
+    """Gradient of a rollout's metric-grid samples by the loop's continuous adjoint,
+    solved backwards by exponential midpoint steps of at most `dt` seconds between
+    the samples (see the Gradients section of the benchmarks page). Pass it as `adjoint=` to
+    [`tune`][ehsjax.tune] or to `ehsjax.lowlevel.rollout_terms`.
+
+    - `dt`: the longest adjoint step [s] (default 2.5e-4; the error of the gradient
+      falls as `dt^2`).
+    """
+
+    dt: float = 2.5e-4
+
+    def __check_init__(self):
+        if isinstance(self.dt, bool) or not isinstance(self.dt, int | float) or not (
+                math.isfinite(self.dt) and self.dt > 0):
+            raise ValueError(f"ExponentialAdjoint dt must be a finite number > 0 [s]; got dt={self.dt!r}")
+
+    def describe(self) -> str:
+        return (f"continuous adjoint linearised along the forward solve, exponential midpoint steps of at most "
+                f"{self.dt:g} s between the metric samples")
+
+
+def _nodes(ts, dt: float):
+    """The adjoint's node grid: 0, every sample time and an even split of each gap into
+    steps no longer than `dt`. Returns `(nodes, midpoints, index of each sample)`."""
+    try:
+        ts = np.asarray(ts, dtype=np.float64)
+    except (TypeError, jax.errors.ConcretizationTypeError) as err:
+        raise ValueError("ExponentialAdjoint needs the sample times as concrete values, not traced ones") from err
+    if ts.ndim != 1 or ts.size == 0 or ts[0] < 0 or np.any(np.diff(ts) <= 0):
+        raise ValueError("ExponentialAdjoint needs increasing sample times >= 0")
+    edges = np.concatenate([[0.0], ts]) if ts[0] > 0 else ts
+    pieces = [edges[:1]]
+    for a, b in zip(edges[:-1], edges[1:], strict=True):
+        m = max(1, math.ceil((b - a) / dt - 1e-9))
+        pieces.append(np.linspace(a, b, m + 1)[1:])
+    nodes = np.concatenate(pieces)
+    idx = np.searchsorted(nodes, ts)
+    return nodes, 0.5 * (nodes[1:] + nodes[:-1]), idx
+
+
+def _expm(a):
+    """`exp` of a batch of matrices: degree-12 Taylor (Paterson-Stockmeyer, 5 products) on
+    the matrix scaled to 1-norm <= 1, then squared back, each matrix as often as it needs."""
+    norm = jnp.max(jnp.sum(jnp.abs(a), axis=-2), axis=-1)
+    squarings = jnp.maximum(0.0, jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300))))
+    squarings = jnp.where(jnp.isfinite(squarings), squarings, 0.0)
+    a = a / (2.0 ** squarings)[:, None, None]
+    eye = jnp.eye(a.shape[-1], dtype=a.dtype)
+    a2 = a @ a
+    a3 = a2 @ a
+    a4 = a2 @ a2
+    c = [1.0 / math.factorial(k) for k in range(13)]
+
+    def block(k):
+        return c[k] * eye + c[k + 1] * a + c[k + 2] * a2 + c[k + 3] * a3
+
+    e = block(0) + a4 @ (block(4) + a4 @ (block(8) + c[12] * a4))
+
+    def square(carry):
+        i, e = carry
+        return i + 1.0, jnp.where((i < squarings)[:, None, None], e @ e, e)
+
+    return jax.lax.while_loop(lambda carry: carry[0] < jnp.max(squarings), square, (0.0, e))[1]
+
+
+def adjoint_rollout(plant, controller, addresses, values, reference, t1, ts, options: Options,
+                    adjoint: ExponentialAdjoint):
+    """`(em, code)` of one rollout with `values` set at `addresses`, as `rollout` gives
+    them on the sample times `ts` (concrete), differentiable in `values` by
+    `adjoint`'s continuous adjoint."""
+    nodes, mids, idx = _nodes(ts, adjoint.dt)
+    ts, nodes_j, mids_j = (jnp.asarray(a) for a in (np.asarray(ts, np.float64), nodes, mids))
+    h = jnp.diff(nodes_j)
+    return _samples(values, (plant, controller, addresses, reference, t1, ts, mids_j, h, idx, options))
+
+
+def _parts(values, rest):
+    plant, controller, addresses, reference, *_, options = rest
+    p, c = configure(plant, controller, addresses, values)
+    pack = packing(p, c, reference, options.solver.scaled)
+    args = (p, c, reference, pack.S)
+    field, error_and_u, _ = scaled_terms(pack)
+    return p, c, pack, args, field, error_and_u
+
+
+def _initial_scaled(values, rest):
+    p, c, pack, *_ = _parts(values, rest)
+    return pack.scale(initial(p, c, rest[3]))
+
+
+def _forward(values, rest):
+    plant, controller, addresses, reference, t1, ts, mids, h, idx, options = rest
+    p, c = configure(plant, controller, addresses, values)
+
+    def subs(error_and_u, state):
+        keep = lambda t, z, args: z  # noqa: E731  (the flat scaled state itself)
+        return [diffrax.SubSaveAt(ts=ts, fn=keep), diffrax.SubSaveAt(ts=mids, fn=keep)]
+
+    sol, _ = solve_loop(p, c, reference, t1, subs, options)
+    zs, zm = sol.ys
+    em = _samples_of(values, rest, zs)
+    return (em, loop_code(sol, em, options)), (zs, zm)
+
+
+def _samples_of(values, rest, zs):
+    ts = rest[5]
+    *_, args, _, error_and_u = _parts(values, rest)
+    return jax.vmap(lambda t, z: error_and_u(t, z, args))(ts, zs)
+
+
+@eqx.filter_custom_vjp
+def _samples(values, rest):
+    return _forward(values, rest)[0]
+
+
+@_samples.def_fwd
+def _samples_fwd(perturbed, values, rest):
+    return _forward(values, rest)
+
+
+@_samples.def_bwd
+def _samples_bwd(residuals, cotangent, perturbed, values, rest):
+    zs, zm = residuals
+    g_em = cotangent[0]
+    g_em = jnp.zeros_like(zs[:, :2]) if g_em is None else g_em
+    mids, h, idx = rest[6], rest[7], rest[8]
+    n, k = zs.shape[1], values.shape[0]
+    # the samples' own sensitivities: a jump of lambda at each sample, and theta's direct part
+    _, vjp = jax.vjp(lambda zz, vv: _samples_of(vv, rest, zz), zs, values)
+    jump, direct = vjp(g_em)
+    # theta's columns in relative units, so that the augmented matrices are well scaled
+    d = jnp.where(values != 0, jnp.abs(values), 1.0)
+
+    def field(z, rel, t):
+        *_, args, f, _ = _parts(values + d * rel, rest)
+        return f(t, z, args)
+
+    def generator(t, z):
+        a = jax.jacfwd(field, argnums=0)(z, jnp.zeros(k), t)
+        b = jax.jacfwd(field, argnums=1)(z, jnp.zeros(k), t)
+        top = jnp.concatenate([a.T, jnp.zeros((n, k), a.dtype)], axis=1)
+        return jnp.concatenate([top, jnp.concatenate([b.T, jnp.zeros((k, k), a.dtype)], axis=1)], axis=0)
+
+    phi = _expm(h[:, None, None] * jax.vmap(generator)(mids, zm))
+    jumps = jnp.zeros((h.shape[0] + 1, n + k), zs.dtype).at[idx, :n].set(jump)
+
+    def back(s, inputs):
+        ph, j = inputs
+        return ph @ s + j, None
+
+    s0, _ = jax.lax.scan(back, jumps[-1], (phi, jumps[:-1]), reverse=True)
+    lam0, mu0 = s0[:n], s0[n:] / d
+    _, vjp0 = jax.vjp(lambda vv: _initial_scaled(vv, rest), values)
+    return mu0 + direct + vjp0(lam0)[0]
+
+
+def describe_adjoint(adjoint: Any) -> str:
+    """How a tuning gradient is obtained, for a result's `meta`."""
+    if isinstance(adjoint, ExponentialAdjoint):
+        return adjoint.describe()
+    name = type(adjoint).__name__ if adjoint is not None else "RecursiveCheckpointAdjoint"
+    return f"reverse mode through the solver (diffrax.{name})"
