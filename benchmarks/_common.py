@@ -117,6 +117,56 @@ def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
     return res
 
 
+def timed_child(cmd: list[str]) -> dict:
+    """Run `cmd` as a fresh process (stdout discarded): its wall time from here, its CPU
+    time and the peak resident memory of the largest child so far (`resource`), and the
+    1-minute load average at the start."""
+    import resource
+
+    before = resource.getrusage(resource.RUSAGE_CHILDREN)
+    load = os.getloadavg()[0]
+    t = time.perf_counter()
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    wall = time.perf_counter() - t
+    after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return {"wall_s": wall, "cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
+            "peak_rss_gib_of_the_largest_child_so_far": after.ru_maxrss / 2**20, "load_average_1_min_at_start": load}
+
+
+def fresh_process_arguments(doc: str, repeat: int, what: str):
+    """The `--repeat` and `--json` arguments of a fresh-process timing script, checked."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=repeat, help=f"rounds (each runs both {what}, in turn)")
+    ap.add_argument("--json", default=None)
+    args = ap.parse_args()
+    check_json_path(args.json)
+    if args.repeat < 1:
+        raise SystemExit(f"--repeat must be >= 1; got {args.repeat}")
+    return args
+
+
+def fresh_process_rounds(settings: dict, one, repeat: int, suffix: str = "") -> dict:
+    """`repeat` rounds, each calling `one(extra_flags, path)` once per setting in turn (a
+    fresh process each, see `timed_child`), `path` a new name in a temporary folder ending
+    in `suffix`. Returns `{setting: {"extra_flags", "runs": [rows], "median_wall_s",
+    "median_cpu_s"}}`."""
+    import tempfile
+
+    out = {k: {"extra_flags": v, "runs": []} for k, v in settings.items()}
+    with tempfile.TemporaryDirectory() as tmp:
+        for r in range(repeat):
+            for i, (name, extra) in enumerate(settings.items()):
+                row = one(extra, Path(tmp) / f"round{r}_setting{i}{suffix}")
+                out[name]["runs"].append(row)
+                log(f"round {r}: {name}: {row['wall_s']:.1f} s wall, {row['cpu_s']:.1f} s CPU")
+    for s in out.values():
+        s["median_wall_s"] = median([x["wall_s"] for x in s["runs"]])
+        s["median_cpu_s"] = median([x["cpu_s"] for x in s["runs"]])
+    return out
+
+
 def median(v):
     return float(np.median(v)) if len(v) else None
 

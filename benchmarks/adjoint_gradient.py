@@ -11,6 +11,13 @@ relative to the largest sensitivity). Times: best of `--repeat` warm rounds, the
 interleaved; CPU seconds of the whole process.
 
     python benchmarks/adjoint_gradient.py --t1 1,2 --repeat 3 --json docs/adjoint_gradient.json
+
+`--accuracy` instead compares the adjoint's gradient with reverse mode's at several steps
+on loops where it is least accurate: PID over 0.4 s and 0.7 s (the piston reverses at
+0.5 s) and proposed-revised over 0.3 s (the step-2 command filter saturated in the
+transient), each at tight tolerances (Dopri8, rtol = atol = 1e-11), the cost above.
+
+    python benchmarks/adjoint_gradient.py --accuracy --json docs/adjoint_accuracy.json
 """
 
 from __future__ import annotations
@@ -45,7 +52,8 @@ def gradients(t1: float, dts, starts: int, seed: int):
     fwd = jax.jit(cost)
     fns = {"forward": fwd, "reverse": jax.jit(jax.value_and_grad(cost))}
     for dt in dts:
-        fns[f"adjoint, dt {dt * 1e6:g} us"] = jax.jit(jax.value_and_grad(lambda v, a=ej.ExponentialAdjoint(dt): cost(v, a)))
+        adjoint = ej.ExponentialAdjoint(dt)
+        fns[f"adjoint, dt {dt * 1e6:g} us"] = jax.jit(jax.value_and_grad(lambda v, a=adjoint: cost(v, a)))
     batched = {f"{k}, {starts} starts": jax.jit(jax.vmap(f)) for k, f in fns.items() if k != "forward"}
     return fwd, v0, vb, fns, batched
 
@@ -92,6 +100,42 @@ def horizon(t1: float, dts, starts: int, repeat: int, seed: int) -> dict:
     return {"t1": t1, "rows": rows, "central_differences_relative_sensitivities": (g_cd * np.asarray(v0)).tolist()}
 
 
+ACCURACY_CASES = {"pid": (("Kp", "Ki", "Kd"), (0.4, 0.7)),
+                  "proposed-revised": (("kappa1", "kappa2", "omega2", "omega3", "gamma2"), (0.3, 1.0))}
+
+
+def accuracy(dts) -> dict:
+    """Largest difference of the adjoint's relative sensitivities from reverse mode's, per
+    loop, horizon and step, relative to the largest of reverse mode's."""
+    opts = ej.Options(solver=ej.Solver("dopri8", dt=1e-7, rtol=1e-11, atol=1e-11), bounds=ej.Bounds(enabled=False),
+                      metric_dt=5e-4)
+    out = {}
+    for loop, (names, horizons) in ACCURACY_CASES.items():
+        plant, controller, reference = make_loop(loop)
+        spec = tuple(resolve(plant, controller, list(names)))
+        v0 = jnp.array([float(controller.gains()[n]) for n in names])
+        for t1 in horizons:
+            ts = jnp.asarray(ej.metric_grid(t1, 5e-4))
+
+            def cost(v, adjoint=None, t1=t1, ts=ts):
+                tr, *_ = rollout_terms(plant, controller, spec, v, reference, t1, ts, opts, (t1 / 2, t1),
+                                       adjoint=adjoint)
+                return jnp.log(tr)
+
+            g_rev = np.asarray(jax.jit(jax.grad(cost))(v0)) * np.asarray(v0)
+            row = {"gains": list(names), "reverse_mode_relative_sensitivities": g_rev.tolist(), "by_step": {}}
+            for dt in dts:
+                g = np.asarray(jax.jit(jax.grad(lambda v, a=ej.ExponentialAdjoint(dt): cost(v, a)))(v0))
+                g = g * np.asarray(v0)
+                row["by_step"][f"{dt * 1e9:.0f} ns"] = {
+                    "max_diff_relative_to_largest": float(np.max(np.abs(g - g_rev)) / np.max(np.abs(g_rev))),
+                    "worst_gain": names[int(np.argmax(np.abs(g - g_rev)))], "relative_sensitivities": g.tolist()}
+                worst = row["by_step"][f"{dt * 1e9:.0f} ns"]["max_diff_relative_to_largest"]
+                log(f"{loop} t1={t1:g} dt={dt:g}: {worst:.2e}")
+            out[f"{loop}, {t1 * 1e3:.0f} ms"] = row
+    return out
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--t1", default="1,2")
@@ -99,9 +143,15 @@ def main():
     ap.add_argument("--starts", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--accuracy", action="store_true", help="the accuracy study instead of the timings")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     check_json_path(args.json)
+    if args.accuracy:
+        emit({"machine": machine_record(), "what": " ".join(accuracy.__doc__.split()),
+              "tolerances": "Dopri8, rtol = atol = 1e-11, scaled states; cost log(mean e^2 over [t1/2, t1]) on a "
+                            "5e-4 s grid", "cases": accuracy([2.5e-4, 6.25e-5, 1.5625e-5])}, args.json)
+        return
     dts = [float(x) for x in args.dt.split(",")]
     doc = {"machine": machine_record(), "loop": "proposed-revised", "preset": "paper", "gains": list(NAMES),
            "solver": ej.DEFAULT_SOLVER.describe(), "cores": os.cpu_count(),

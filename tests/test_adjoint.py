@@ -134,14 +134,22 @@ def test_gradient_finite_at_the_saturated_filter_point():
 
 
 def test_matrix_exponential_is_scipys():
+    """`_expm(m, c)` is the exponential of the block matrix `[[m, 0], [c, 0]]`."""
     rng = np.random.default_rng(3)
-    mats = [rng.normal(size=(6, 6)) * s for s in (1e-3, 0.3, 2.0, 40.0)]
-    mats.append(np.diag([-3e4, -1.0, 0.0, 2.0, -50.0, -7.0]) * 5e-4 + 0.01 * rng.normal(size=(6, 6)))
-    mats.append(np.zeros((6, 6)))
-    got = np.asarray(_expm(jnp.asarray(np.stack(mats))))
-    for a, e in zip(mats, got, strict=True):
-        want = scipy.linalg.expm(a)
-        np.testing.assert_allclose(e, want, rtol=1e-9, atol=1e-12 * max(1.0, np.max(np.abs(want))))
+    n, k = 6, 3
+    ms = [rng.normal(size=(n, n)) * s for s in (1e-3, 0.3, 2.0, 40.0)]
+    ms.append(np.diag([-3e4, -1.0, 0.0, 2.0, -50.0, -7.0]) * 5e-4 + 0.01 * rng.normal(size=(n, n)))
+    ms.append(np.zeros((n, n)))
+    cs = [rng.normal(size=(k, n)) * s for s in (1e-3, 0.3, 2.0, 40.0, 1.0, 0.0)]
+    e, f = (np.asarray(x) for x in _expm(jnp.asarray(np.stack(ms)), jnp.asarray(np.stack(cs))))
+    for i, (m, c) in enumerate(zip(ms, cs, strict=True)):
+        g = np.zeros((n + k, n + k))
+        g[:n, :n], g[n:, :n] = m, c
+        want = scipy.linalg.expm(g)
+        tol = 1e-12 * max(1.0, np.max(np.abs(want)))
+        np.testing.assert_allclose(e[i], want[:n, :n], rtol=1e-9, atol=tol)
+        np.testing.assert_allclose(f[i], want[n:, :n], rtol=1e-9, atol=tol)
+        np.testing.assert_allclose(want[:n, n:], 0.0, atol=0)
 
 
 def test_node_grid_holds_every_sample_and_no_longer_step():

@@ -214,6 +214,9 @@ def test_small_runs_print_the_expected_time(tmp_path, capsys):
     (["--params", "zzz"], ["gain to tune", "zzz"]),
     (["--params", "Kp,m"], ["plant parameter", "m"]),
     (["--params", ""], ["--params"]),
+    (["--gradient", "adjoint", "--adjoint-dt", "0"], ["--adjoint-dt", "0.0"]),
+    (["--gradient", "adjoint", "--adjoint-dt", "nan"], ["--adjoint-dt", "nan"]),
+    (["--adjoint-dt", "1e-4"], ["--adjoint-dt", "--gradient adjoint"]),
 ])
 def test_tune_bad_numbers_and_names(tmp_path, capsys, extra, words):
     out = tmp_path / "t.json"
@@ -227,7 +230,8 @@ def test_tune_library_refuses_bad_numbers():
     for kw, word in [({"learning_rate": math.nan}, "learning_rate"), ({"learning_rate": -1.0}, "learning_rate"),
                      ({"learning_rate": 0.0}, "learning_rate"), ({"steps": 0}, "steps"), ({"steps": 2.5}, "steps"),
                      ({"starts": 0}, "starts"), ({"spread": math.nan}, "spread"), ({"spread": 1.0}, "spread"),
-                     ({"seed": -1}, "seed"), ({"steps": True}, "steps")]:
+                     ({"seed": -1}, "seed"), ({"steps": True}, "steps"), ({"adjoint": "adjoint"}, "adjoint="),
+                     ({"adjoint": 1e-4}, "adjoint=")]:
         with pytest.raises(ValueError, match=word):
             tune(plant, ej.PID(), ["Kp"], t1=0.1, **kw)
     with pytest.raises(ValueError, match="gain to tune"):

@@ -190,6 +190,13 @@ def test_tune_request_resolves_gains_and_the_generalisation_check(tmp_path):
     req = _tune.tune_request(_parse(["tune", "--controller", "pid", "--params", "Kp", "--perturb", "m,Fext",
                                      "--out", out]))
     assert req.perturbed == ("m", "Fext")
+    assert req.adjoint is None  # reverse mode, the default
+    req = _tune.tune_request(_parse(["tune", "--controller", "pid", "--params", "Kp", "--gradient", "adjoint",
+                                     "--out", out]))
+    assert req.adjoint == ej.ExponentialAdjoint()
+    req = _tune.tune_request(_parse(["tune", "--controller", "pid", "--params", "Kp", "--gradient", "adjoint",
+                                     "--adjoint-dt", "1e-4", "--out", out]))
+    assert req.adjoint.dt == 1e-4
     assert listing(tmp_path) == []
 
 

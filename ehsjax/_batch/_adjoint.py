@@ -39,7 +39,7 @@ from ._params import configure
 class ExponentialAdjoint(eqx.Module):
     """Gradient of a rollout's metric-grid samples by the loop's continuous adjoint,
     solved backwards by exponential midpoint steps of at most `dt` seconds between
-    the samples (see the Gradients section of the benchmarks page). Pass it as `adjoint=` to
+    the samples (see [Benchmarks](benchmarks.md#the-loops-continuous-adjoint)). Pass it as `adjoint=` to
     [`tune`][ehsjax.tune] or to `ehsjax.lowlevel.rollout_terms`.
 
     - `dt`: the longest adjoint step [s] (default 2.5e-4; the error of the gradient
@@ -77,29 +77,37 @@ def _nodes(ts, dt: float):
     return nodes, 0.5 * (nodes[1:] + nodes[:-1]), idx
 
 
-def _expm(a):
-    """`exp` of a batch of matrices: degree-12 Taylor (Paterson-Stockmeyer, 5 products) on
-    the matrix scaled to 1-norm <= 1, then squared back, each matrix as often as it needs."""
-    norm = jnp.max(jnp.sum(jnp.abs(a), axis=-2), axis=-1)
+def _expm(m, c):
+    """`exp([[m, 0], [c, 0]]) = [[e, 0], [f, I]]` for batches `m` (K, n, n) and `c` (K, k, n):
+    `(e, f)`. Degree-12 Taylor polynomials of `m` (Paterson-Stockmeyer) for `e = exp(m)` and
+    `phi = (exp(m) - I) / m`, `f = c phi`, on the matrices scaled to 1-norm <= 1, then
+    squared back (`[[e, 0], [f, I]]^2 = [[e^2, 0], [f e + f, I]]`), each as often as it needs."""
+    norm = jnp.maximum(jnp.max(jnp.sum(jnp.abs(m), axis=-2), axis=-1), jnp.max(jnp.sum(jnp.abs(c), axis=-2), axis=-1))
     squarings = jnp.maximum(0.0, jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300))))
     squarings = jnp.where(jnp.isfinite(squarings), squarings, 0.0)
-    a = a / (2.0 ** squarings)[:, None, None]
-    eye = jnp.eye(a.shape[-1], dtype=a.dtype)
-    a2 = a @ a
-    a3 = a2 @ a
-    a4 = a2 @ a2
-    c = [1.0 / math.factorial(k) for k in range(13)]
+    scale = (2.0 ** -squarings)[:, None, None]
+    m, c = m * scale, c * scale
+    eye = jnp.eye(m.shape[-1], dtype=m.dtype)
+    m2 = m @ m
+    m3 = m2 @ m
+    m4 = m2 @ m2
 
-    def block(k):
-        return c[k] * eye + c[k + 1] * a + c[k + 2] * a2 + c[k + 3] * a3
+    def poly(coef):
+        def block(k):
+            return coef[k] * eye + coef[k + 1] * m + coef[k + 2] * m2 + coef[k + 3] * m3
 
-    e = block(0) + a4 @ (block(4) + a4 @ (block(8) + c[12] * a4))
+        return block(0) + m4 @ (block(4) + m4 @ (block(8) + coef[12] * m4))
+
+    e = poly([1.0 / math.factorial(j) for j in range(13)])
+    f = c @ poly([1.0 / math.factorial(j + 1) for j in range(13)])
 
     def square(carry):
-        i, e = carry
-        return i + 1.0, jnp.where((i < squarings)[:, None, None], e @ e, e)
+        i, e, f = carry
+        on = (i < squarings)[:, None, None]
+        return i + 1.0, jnp.where(on, e @ e, e), jnp.where(on, f @ e + f, f)
 
-    return jax.lax.while_loop(lambda carry: carry[0] < jnp.max(squarings), square, (0.0, e))[1]
+    _, e, f = jax.lax.while_loop(lambda carry: carry[0] < jnp.max(squarings), square, (0.0, e, f))
+    return e, f
 
 
 def adjoint_rollout(plant, controller, addresses, values, reference, t1, ts, options: Options,
@@ -177,18 +185,19 @@ def _samples_bwd(residuals, cotangent, perturbed, values, rest):
     def generator(t, z):
         a = jax.jacfwd(field, argnums=0)(z, jnp.zeros(k), t)
         b = jax.jacfwd(field, argnums=1)(z, jnp.zeros(k), t)
-        top = jnp.concatenate([a.T, jnp.zeros((n, k), a.dtype)], axis=1)
-        return jnp.concatenate([top, jnp.concatenate([b.T, jnp.zeros((k, k), a.dtype)], axis=1)], axis=0)
+        return a.T, b.T
 
-    phi = _expm(h[:, None, None] * jax.vmap(generator)(mids, zm))
-    jumps = jnp.zeros((h.shape[0] + 1, n + k), zs.dtype).at[idx, :n].set(jump)
+    m, c = jax.vmap(generator)(mids, zm)
+    e, f = _expm(h[:, None, None] * m, h[:, None, None] * c)
+    jumps = jnp.zeros((h.shape[0] + 1, n), zs.dtype).at[idx].set(jump)
 
     def back(s, inputs):
-        ph, j = inputs
-        return ph @ s + j, None
+        lam, mu = s
+        e, f, j = inputs
+        return (e @ lam + j, mu + f @ lam), None
 
-    s0, _ = jax.lax.scan(back, jumps[-1], (phi, jumps[:-1]), reverse=True)
-    lam0, mu0 = s0[:n], s0[n:] / d
+    (lam0, mu0), _ = jax.lax.scan(back, (jumps[-1], jnp.zeros(k, zs.dtype)), (e, f, jumps[:-1]), reverse=True)
+    mu0 = mu0 / d
     _, vjp0 = jax.vjp(lambda vv: _initial_scaled(vv, rest), values)
     return mu0 + direct + vjp0(lam0)[0]
 

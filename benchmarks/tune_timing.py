@@ -1,0 +1,47 @@
+"""`ehsjax tune` timed from fresh processes, with each gradient: reverse mode through the
+solver (the default) and the loop's continuous adjoint (`--gradient adjoint`), in turn.
+
+Each round runs `ehsjax tune --steps 15 --t1 2 --no-evaluate --out FILE` (proposed-revised,
+preset paper, 7 gains, one start; import and every compilation included) in a new Python
+process, once per gradient. Wall time from the parent, CPU time and peak resident memory
+of the child; the cost history and the tuned gains from each output file, compared
+between the two gradients.
+
+    python benchmarks/tune_timing.py --repeat 1 --json docs/tune_timing.json
+"""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+from _common import emit, fresh_process_arguments, fresh_process_rounds, machine_record, timed_child
+
+COMMAND = ["tune", "--steps", "15", "--t1", "2", "--no-evaluate", "--quiet"]
+SETTINGS = {"reverse mode (the default)": [], "continuous adjoint (--gradient adjoint)": ["--gradient", "adjoint"]}
+
+
+def _one(extra: list[str], out: Path) -> dict:
+    row = timed_child([sys.executable, "-m", "ehsjax", *COMMAND, "--out", str(out), *extra])
+    doc = json.loads(out.read_text())
+    return {**row, "cost_history": [float(np.min(c)) for c in doc["history"]["cost"]], "gains": doc["gains"],
+            "gradient": doc["meta"]["gradient"], "tune_wall_time_s": doc["meta"]["wall_time_s"]}
+
+
+def main():
+    args = fresh_process_arguments(__doc__, 1, "gradients")
+    doc = {"machine": machine_record(), "command": "ehsjax " + " ".join(COMMAND) + " --out FILE",
+           "settings": fresh_process_rounds(SETTINGS, _one, args.repeat, ".json")}
+    rev, adj = (doc["settings"][k] for k in SETTINGS)
+    doc["reverse_over_adjoint_wall"] = rev["median_wall_s"] / adj["median_wall_s"]
+    h_r, h_a = np.array(rev["runs"][0]["cost_history"]), np.array(adj["runs"][0]["cost_history"])
+    doc["largest_relative_difference_of_the_cost_histories"] = float(np.max(np.abs(h_a - h_r) / np.abs(h_r)))
+    g_r, g_a = rev["runs"][0]["gains"], adj["runs"][0]["gains"]
+    doc["largest_relative_difference_of_the_tuned_gains"] = max(abs(g_a[k] - g_r[k]) / abs(g_r[k]) for k in g_r)
+    emit(doc, args.json)
+
+
+if __name__ == "__main__":
+    main()
