@@ -89,8 +89,8 @@ def test_gradient_under_vmap_equals_single(proposed):
 @pytest.mark.slow
 def test_a_shorter_step_moves_the_gradient_towards_reverse_mode(proposed):
     """Over the first 0.3 s the step-2 filter's saturation makes d/dkappa2 the adjoint's
-    least accurate sensitivity at the default step (2.5 % of the largest, measured); a
-    quarter of the step cuts that error at least threefold."""
+    least accurate sensitivity (0.47 % of the largest at the default step, measured); a
+    quarter of the step lowers that error."""
     _, f_rev, v = proposed
     plant = ej.ehs_preset("paper")
     c = make_controller("proposed-revised", plant)
@@ -101,7 +101,7 @@ def test_a_shorter_step_moves_the_gradient_towards_reverse_mode(proposed):
         f = tuning_cost(plant, c, names, 0.3, GRAD_OPTIONS, adjoint=ej.ExponentialAdjoint(dt))
         g = np.asarray(jax.jit(jax.grad(lambda v: f(v)[0]))(v)) * np.asarray(v)
         err[dt] = np.max(np.abs(g - g_rev)) / np.max(np.abs(g_rev))
-    assert err[6.25e-5] < err[2.5e-4] / 3, err
+    assert err[6.25e-5] < err[2.5e-4] < 1e-2, err
 
 
 @pytest.mark.slow
@@ -154,10 +154,12 @@ def test_matrix_exponential_is_scipys():
 
 def test_node_grid_holds_every_sample_and_no_longer_step():
     ts = np.array([0.0, 1e-3, 1.5e-3, 4e-3])
-    nodes, mids, idx = _nodes(ts, 4e-4)
+    nodes, gauss, idx = _nodes(ts, 4e-4)
     np.testing.assert_array_equal(nodes[idx], ts)
     assert np.max(np.diff(nodes)) <= 4e-4 + 1e-15 and nodes[0] == 0.0
-    np.testing.assert_allclose(mids, 0.5 * (nodes[1:] + nodes[:-1]))
+    g = gauss.reshape(-1, 2)
+    np.testing.assert_allclose(g.mean(axis=1), 0.5 * (nodes[1:] + nodes[:-1]))
+    np.testing.assert_allclose(g[:, 1] - g[:, 0], np.diff(nodes) / np.sqrt(3.0))
     nodes2, _, idx2 = _nodes(np.array([0.01, 0.02]), 1.0)
     assert nodes2.tolist() == [0.0, 0.01, 0.02] and idx2.tolist() == [1, 2]
 

@@ -682,53 +682,62 @@ def _cpu_wall(v):
 
 
 _ADJ_ROWS = [
-    ("| the cost alone (forward) | 0.273 (0.273) | 1 | | 0.647 (0.647) | 1 | |", "forward",
+    ("| the cost alone (forward) | 0.247 (0.247) | 1 | | 0.628 (0.628) | 1 | |", "forward",
      ("cpu_s", "wall_s")),
-    ("| reverse mode through the solver | 1.87 (1.57) | 6.84 | 1.3e-05 | 4.98 (4.15) | 7.70 | 1.1e-04 |", "reverse",
+    ("| reverse mode through the solver | 1.74 (1.47) | 7.05 | 1.3e-05 | 4.68 (3.94) | 7.46 | 1.1e-04 |", "reverse",
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| `ExponentialAdjoint()` (dt 2.5e-4 s) | 0.510 (0.442) | 1.87 | 6.4e-05 | 1.24 (1.09) | 1.92 | 1.9e-04 |", _A1,
+    ("| `ExponentialAdjoint()` (dt 2.5e-4 s) | 0.544 (0.463) | 2.20 | 9.9e-05 | 1.30 (1.09) | 2.07 | 1.9e-04 |", _A1,
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| `ExponentialAdjoint(1.25e-4)` | 0.873 (0.726) | 3.20 | 2.9e-05 | 1.65 (1.36) | 2.55 | 1.2e-04 |", _A2,
+    ("| `ExponentialAdjoint(1.25e-4)` | 0.818 (0.632) | 3.31 | 8.1e-06 | 1.95 (1.53) | 3.11 | 1.2e-04 |", _A2,
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| reverse mode, 4 starts vmapped, per start | 0.788 | | | 1.82 | | |", "reverse, 4 starts",
+    ("| reverse mode, 4 starts vmapped, per start | 0.659 | | | 1.69 | | |", "reverse, 4 starts",
      ("cpu_s_per_start",)),
-    ("| `ExponentialAdjoint()`, 4 starts vmapped, per start | 0.495 | | | 1.07 | | |", _A1 + ", 4 starts",
+    ("| `ExponentialAdjoint()`, 4 starts vmapped, per start | 0.532 | | | 1.15 | | |", _A1 + ", 4 starts",
      ("cpu_s_per_start",)),
 ]
 _ADJ_FMT = {"over_forward_cpu": lambda v: f"{v:.2f}", "max_diff_vs_central_differences_relative_to_largest":
             lambda v: f"{v:.1e}"}
 _FD = "compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves)"
-_ACC_ROWS = [("| PID, 0.4 s | 4.8e-04 | 3.1e-05 | 2.5e-05 | Kp |", "pid, 400 ms"),
-             ("| PID, 0.7 s | 1.9e-02 | 1.2e-02 | 1.7e-03 | Kp |", "pid, 700 ms"),
-             ("| proposed-revised (5 gains), 0.3 s | 2.5e-02 | 4.5e-03 | 8.9e-04 | kappa2 |", "proposed-revised, 300 ms"),
-             ("| proposed-revised (5 gains), 1 s | 3.3e-05 | 4.4e-05 | 2.6e-06 | omega3 |", "proposed-revised, 1000 ms")]
+_ACC_ROWS = [("| PID, 0.4 s | 1.4e-03 | 1.7e-04 | 2.4e-05 | Kp | 4.8e-04 |", "pid, 400 ms"),
+             ("| PID, 0.7 s | 3.5e-03 | 7.3e-03 | 3.1e-03 | Kp | 1.9e-02 |", "pid, 700 ms"),
+             ("| proposed-revised (5 gains), 0.3 s | 4.7e-03 | 2.7e-03 | 9.1e-04 | kappa2 | 2.5e-02 |",
+              "proposed-revised, 300 ms"),
+             ("| proposed-revised (5 gains), 1 s | 1.3e-04 | 7.2e-06 | 5.4e-06 | omega3 | 3.3e-05 |",
+              "proposed-revised, 1000 ms")]
+ACC_MID = "docs/adjoint_accuracy_midpoint.json"
 QUOTES += [
     ("docs/benchmarks.md", row, ADJ, _AH.format(h, name) + key, _ADJ_FMT.get(key, _cpu_wall))
     for row, name, keys in _ADJ_ROWS for h in (1, 2) for key in keys
 ] + [
     ("docs/benchmarks.md", f"| compiled peer: one-sided finite differences (8 LSODA solves) | {a} | | | {b} | | |",
-     ADJ, _AH.format(h, _FD) + "cpu_s", _cpu_wall) for h, (a, b) in [(1, ("0.384", "0.972")), (2, ("0.384", "0.972"))]
+     ADJ, _AH.format(h, _FD) + "cpu_s", _cpu_wall) for h, (a, b) in [(1, ("0.376", "0.845")), (2, ("0.376", "0.845"))]
 ] + [
     ("docs/benchmarks.md", row, ACC, f"cases.{case}.by_step.{step}.max_diff_relative_to_largest", lambda v: f"{v:.1e}")
     for row, case in _ACC_ROWS for step in ("250000 ns", "62500 ns", "15625 ns")
 ] + [
     ("docs/benchmarks.md", row, ACC, f"cases.{case}.by_step.250000 ns.worst_gain", str) for row, case in _ACC_ROWS
 ] + [
+    ("docs/benchmarks.md", row, ACC_MID, f"cases.{case}.by_step.250000 ns.max_diff_relative_to_largest",
+     lambda v: f"{v:.1e}") for row, case in _ACC_ROWS
+] + [
+    ("docs/benchmarks.md", text, f, "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}")
+    for text, f in [("load average 1.4 at the start: Dopri8 at rtol", ACC)]
+] + [
     ("docs/benchmarks.md", text, ADJ, key, fmt) for text, key, fmt in [
-        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 1.0 at",
+        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 0.7 at",
          "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-        ("run, against 6.84x and 7.70x for reverse mode", _AH.format(1, "reverse") + "over_forward_cpu",
+        ("run, against 7.05x and 7.46x for reverse mode", _AH.format(1, "reverse") + "over_forward_cpu",
          lambda v: f"{v:.2f}"),
-        ("run, against 6.84x and 7.70x for reverse mode", _AH.format(2, "reverse") + "over_forward_cpu",
+        ("run, against 7.05x and 7.46x for reverse mode", _AH.format(2, "reverse") + "over_forward_cpu",
          lambda v: f"{v:.2f}"),
-        ("differences on one core (0.495 against 0.384 s over 1 s, 1.07 against 0.972 s", _AH.format(1, _FD) + "cpu_s",
+        ("differences on one core (0.532 against 0.376 s over 1 s, 1.15 against 0.845 s", _AH.format(1, _FD) + "cpu_s",
          _cpu_wall),
-        ("differences on one core (0.495 against 0.384 s over 1 s, 1.07 against 0.972 s", _AH.format(2, _FD) + "cpu_s",
+        ("differences on one core (0.532 against 0.376 s over 1 s, 1.15 against 0.845 s", _AH.format(2, _FD) + "cpu_s",
          _cpu_wall),
-        ("differences on one core (0.495 against 0.384 s over 1 s, 1.07 against 0.972 s",
+        ("differences on one core (0.532 against 0.376 s over 1 s, 1.15 against 0.845 s",
          _AH.format(2, _A1 + ", 4 starts") + "cpu_s_per_start", _cpu_wall),
-        ("22.6 s over 1 s)", _AH.format(1, "reverse") + "first_call_s", lambda v: f"{v:.1f}"),
-        ("(11.5 against", _AH.format(1, _A1) + "first_call_s", lambda v: f"{v:.1f}"),
+        ("21.0 s over 1 s)", _AH.format(1, "reverse") + "first_call_s", lambda v: f"{v:.1f}"),
+        ("(9.8 against", _AH.format(1, _A1) + "first_call_s", lambda v: f"{v:.1f}"),
     ]
 ]
 
@@ -736,25 +745,25 @@ TUNE_T = "docs/tune_timing.json"
 _TR, _TA = "settings.reverse mode (the default).", "settings.continuous adjoint (--gradient adjoint)."
 QUOTES += [
     ("docs/benchmarks.md", text, TUNE_T, key, fmt) for text, key, fmt in [
-        ("| reverse mode (the default) | 97.2 | 112.9 | 82.3 | 0.20542 |", _TR + "median_wall_s", lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 97.2 | 112.9 | 82.3 | 0.20542 |", _TR + "median_cpu_s", lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 97.2 | 112.9 | 82.3 | 0.20542 |", _TR + "runs.0.tune_wall_time_s",
+        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "median_wall_s", lambda v: f"{v:.1f}"),
+        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "median_cpu_s", lambda v: f"{v:.1f}"),
+        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "runs.0.tune_wall_time_s",
          lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 97.2 | 112.9 | 82.3 | 0.20542 |", _TR + "runs.0.cost_history.15",
+        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "runs.0.cost_history.15",
          lambda v: f"{v:.5f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 44.2 | 65.7 | 29.4 | 0.20542 |", _TA + "median_wall_s",
+        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "median_wall_s",
          lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 44.2 | 65.7 | 29.4 | 0.20542 |", _TA + "median_cpu_s",
+        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "median_cpu_s",
          lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 44.2 | 65.7 | 29.4 | 0.20542 |", _TA + "runs.0.tune_wall_time_s",
+        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "runs.0.tune_wall_time_s",
          lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 44.2 | 65.7 | 29.4 | 0.20542 |", _TA + "runs.0.cost_history.15",
+        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "runs.0.cost_history.15",
          lambda v: f"{v:.5f}"),
-        ("One round, the two in turn (load average 1.6 at", "machine.load_average_1_5_15_min_at_start.0",
+        ("One round, the two in turn (load average 1.4 at", "machine.load_average_1_5_15_min_at_start.0",
          lambda v: f"{v:.1f}"),
-        ("command takes 2.2x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
-        ("within 4.0e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
-        ("tuned gains within 5.3e-05", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
+        ("command takes 2.3x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
+        ("within 3.9e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
+        ("tuned gains within 5.0e-05", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
     ]
 ]
 

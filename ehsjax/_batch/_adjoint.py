@@ -2,21 +2,23 @@
 
 Reverse mode through an adaptive solve retraces every stage of every step backwards.
 `ExponentialAdjoint` instead takes the forward solve's states at the metric grid and at
-the midpoints of a node grid no coarser than `dt`, and solves the loop's adjoint
-equations backwards on that grid, linearised along the forward trajectory:
+the two Gauss points of each interval of a node grid no coarser than `dt` between them,
+and solves the loop's adjoint equations backwards on that grid, linearised along the
+forward trajectory:
 
     lambda' = -(df/dz)^T lambda,   mu' = -(df/dtheta)^T lambda,
 
-with `df/dz` and `df/dtheta` frozen at each interval's midpoint (the exponential midpoint
-rule: each interval's propagator is one matrix exponential, so the loop's stiff modes
-decay as they do, at any step), and the cost's sensitivity to each sample added to
-`lambda` as a jump where the sample was taken. The gradient is
+with `df/dz` and `df/dtheta` averaged over each interval by the two-point Gauss rule
+and the average frozen there: each interval's propagator is one matrix exponential, so
+the loop's stiff modes decay as they do, at any step. The cost's sensitivity to each
+sample is added to `lambda` as a jump where the sample was taken. The gradient is
 `mu(0) + lambda(0)^T dz0/dtheta` plus the samples' direct dependence on `theta`.
 
-The Jacobians at every midpoint and the exponentials of every interval are computed as
-one batch each; only the matrix-vector products run in sequence. The answer approximates
-the exact gradient of the loop, not the gradient of the solver's arithmetic: its error
-falls as the square of `dt` and is checked against central differences in the tests.
+The Jacobians at every Gauss point and the exponentials of every interval are computed
+as one batch each; only the matrix-vector products run in sequence. The answer
+approximates the exact gradient of the loop, not the gradient of the solver's
+arithmetic: its error falls with `dt` (where the Jacobians vary smoothly, as its square)
+and is checked against central differences and reverse mode in the tests.
 """
 
 from __future__ import annotations
@@ -38,8 +40,8 @@ from ._params import configure
 
 class ExponentialAdjoint(eqx.Module):
     """Gradient of a rollout's metric-grid samples by the loop's continuous adjoint,
-    solved backwards by exponential midpoint steps of at most `dt` seconds between
-    the samples (see [Benchmarks](benchmarks.md#the-loops-continuous-adjoint)). Pass it as `adjoint=` to
+    solved backwards by exponential steps of at most `dt` seconds between the samples,
+    each with the Jacobians averaged over its two Gauss points (see [Benchmarks](benchmarks.md#the-loops-continuous-adjoint)). Pass it as `adjoint=` to
     [`tune`][ehsjax.tune] or to `ehsjax.lowlevel.rollout_terms`.
 
     - `dt`: the longest adjoint step [s] (default 2.5e-4; the error of the gradient
@@ -54,13 +56,14 @@ class ExponentialAdjoint(eqx.Module):
             raise ValueError(f"ExponentialAdjoint dt must be a finite number > 0 [s]; got dt={self.dt!r}")
 
     def describe(self) -> str:
-        return (f"continuous adjoint linearised along the forward solve, exponential midpoint steps of at most "
-                f"{self.dt:g} s between the metric samples")
+        return (f"continuous adjoint linearised along the forward solve, exponential steps of at most {self.dt:g} s "
+                "between the metric samples (Jacobians averaged over two Gauss points each)")
 
 
 def _nodes(ts, dt: float):
     """The adjoint's node grid: 0, every sample time and an even split of each gap into
-    steps no longer than `dt`. Returns `(nodes, midpoints, index of each sample)`."""
+    steps no longer than `dt`. Returns `(nodes, the two Gauss points of each interval,
+    index of each sample)`."""
     try:
         ts = np.asarray(ts, dtype=np.float64)
     except (TypeError, jax.errors.ConcretizationTypeError) as err:
@@ -74,7 +77,9 @@ def _nodes(ts, dt: float):
         pieces.append(np.linspace(a, b, m + 1)[1:])
     nodes = np.concatenate(pieces)
     idx = np.searchsorted(nodes, ts)
-    return nodes, 0.5 * (nodes[1:] + nodes[:-1]), idx
+    mid, half = 0.5 * (nodes[1:] + nodes[:-1]), 0.5 * np.diff(nodes)
+    gauss = np.stack([mid - half / math.sqrt(3.0), mid + half / math.sqrt(3.0)], axis=1).ravel()
+    return nodes, gauss, idx
 
 
 def _expm(m, c):
@@ -115,10 +120,10 @@ def adjoint_rollout(plant, controller, addresses, values, reference, t1, ts, opt
     """`(em, code)` of one rollout with `values` set at `addresses`, as `rollout` gives
     them on the sample times `ts` (concrete), differentiable in `values` by
     `adjoint`'s continuous adjoint."""
-    nodes, mids, idx = _nodes(ts, adjoint.dt)
-    ts, nodes_j, mids_j = (jnp.asarray(a) for a in (np.asarray(ts, np.float64), nodes, mids))
+    nodes, gauss, idx = _nodes(ts, adjoint.dt)
+    ts, nodes_j, gauss_j = (jnp.asarray(a) for a in (np.asarray(ts, np.float64), nodes, gauss))
     h = jnp.diff(nodes_j)
-    return _samples(values, (plant, controller, addresses, reference, t1, ts, mids_j, h, idx, options))
+    return _samples(values, (plant, controller, addresses, reference, t1, ts, gauss_j, h, idx, options))
 
 
 def _parts(values, rest):
@@ -136,12 +141,12 @@ def _initial_scaled(values, rest):
 
 
 def _forward(values, rest):
-    plant, controller, addresses, reference, t1, ts, mids, h, idx, options = rest
+    plant, controller, addresses, reference, t1, ts, gauss, h, idx, options = rest
     p, c = configure(plant, controller, addresses, values)
 
     def subs(error_and_u, state):
         keep = lambda t, z, args: z  # noqa: E731  (the flat scaled state itself)
-        return [diffrax.SubSaveAt(ts=ts, fn=keep), diffrax.SubSaveAt(ts=mids, fn=keep)]
+        return [diffrax.SubSaveAt(ts=ts, fn=keep), diffrax.SubSaveAt(ts=gauss, fn=keep)]
 
     sol, _ = solve_loop(p, c, reference, t1, subs, options)
     zs, zm = sol.ys
@@ -170,7 +175,7 @@ def _samples_bwd(residuals, cotangent, perturbed, values, rest):
     zs, zm = residuals
     g_em = cotangent[0]
     g_em = jnp.zeros_like(zs[:, :2]) if g_em is None else g_em
-    mids, h, idx = rest[6], rest[7], rest[8]
+    gauss, h, idx = rest[6], rest[7], rest[8]
     n, k = zs.shape[1], values.shape[0]
     # the samples' own sensitivities: a jump of lambda at each sample, and theta's direct part
     _, vjp = jax.vjp(lambda zz, vv: _samples_of(vv, rest, zz), zs, values)
@@ -187,7 +192,9 @@ def _samples_bwd(residuals, cotangent, perturbed, values, rest):
         b = jax.jacfwd(field, argnums=1)(z, jnp.zeros(k), t)
         return a.T, b.T
 
-    m, c = jax.vmap(generator)(mids, zm)
+    m, c = jax.vmap(generator)(gauss, zm)
+    m = 0.5 * (m[0::2] + m[1::2])  # the two-point Gauss rule over each interval
+    c = 0.5 * (c[0::2] + c[1::2])
     e, f = _expm(h[:, None, None] * m, h[:, None, None] * c)
     jumps = jnp.zeros((h.shape[0] + 1, n), zs.dtype).at[idx].set(jump)
 
