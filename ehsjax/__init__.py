@@ -10,20 +10,46 @@ import importlib.metadata as _metadata
 import os as _os
 
 
-def _use_every_core() -> None:
-    # Sweeps split each chunk over the local devices (pmap of vmapped shares); on a CPU,
-    # one XLA host device per core lets them run at once. Set before JAX starts its
-    # CPU backend; EHSJAX_HOST_DEVICES=1 (or an explicit XLA flag) keeps one device.
+# jaxlib releases whose XLA knows `--xla_cpu_use_fusion_emitters` (measured: 0.5.3 to
+# 0.10.2; 0.4.30 aborts on it). XLA aborts on a flag it does not know, so other releases
+# get XLA's own default.
+_LEGACY_EMITTERS_KNOWN = ((0, 5, 3), (0, 11))
+
+
+def _jaxlib_version() -> tuple[int, ...]:
+    try:
+        parts = _metadata.version("jaxlib").split(".")[:3]
+        return tuple(int("".join(ch for ch in p if ch.isdigit()) or 0) for p in parts)
+    except (_metadata.PackageNotFoundError, ValueError):
+        return ()
+
+
+def _cpu_flags() -> None:
+    """XLA flags for the CPU backend, set before JAX starts it. A flag already named in
+    `XLA_FLAGS` keeps the user's value.
+
+    - One XLA host device per core (at most 8): sweeps split each chunk over the local
+      devices, so they run at once; `EHSJAX_HOST_DEVICES=N` sets the number, 1 keeps one.
+    - `--xla_cpu_use_fusion_emitters=false`: XLA's LLVM IR fusion emitters instead of its
+      newer MLIR ones, which compile the loops' programs slower and run their batches
+      slower on the CPU (docs/benchmarks.md, "XLA's CPU emitters");
+      `XLA_FLAGS=--xla_cpu_use_fusion_emitters=true` keeps XLA's default.
+    """
     flags = _os.environ.get("XLA_FLAGS", "")
-    if "xla_force_host_platform_device_count" in flags:
-        return
-    n = _os.environ.get("EHSJAX_HOST_DEVICES")
-    n = int(n) if n and n.isdigit() else min(_os.cpu_count() or 1, 8)
-    if n > 1:
-        _os.environ["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={n}".strip()
+    extra = []
+    if "xla_force_host_platform_device_count" not in flags:
+        n = _os.environ.get("EHSJAX_HOST_DEVICES")
+        n = int(n) if n and n.isdigit() else min(_os.cpu_count() or 1, 8)
+        if n > 1:
+            extra.append(f"--xla_force_host_platform_device_count={n}")
+    low, high = _LEGACY_EMITTERS_KNOWN
+    if "xla_cpu_use_fusion_emitters" not in flags and low <= _jaxlib_version() < high:
+        extra.append("--xla_cpu_use_fusion_emitters=false")
+    if extra:
+        _os.environ["XLA_FLAGS"] = " ".join([flags, *extra]).strip()
 
 
-_use_every_core()
+_cpu_flags()
 
 import jax as _jax  # noqa: E402
 
