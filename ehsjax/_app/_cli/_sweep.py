@@ -12,8 +12,10 @@ import numpy as np
 
 from ..._batch._params import MAX_CONFIGS, grid, parse_range, random_samples, resolve, validate_values
 from ..._batch._sweep import sweep
+from ..._batch._tolerance import tolerance_search
 from ..._core._metrics import METRIC_NAMES, metric_unit
 from ..._core._results import RESULT_CODES
+from ..._plant._base import plant_units
 from .._io import atomic_write, check_output_path, write_figure
 from .._progress import progress_bar
 from ._common import (
@@ -55,6 +57,12 @@ def add_arguments(p):
     p.add_argument("--top", type=int, default=5, help="rows of the ranked table")
     p.add_argument("--out", required=True, help="FILE.npz: parameters, metrics, result codes, meta (ehsjax.load)")
     p.add_argument("--plot", default=None, help="heatmap PNG (first two parameters)")
+    p.add_argument("--tolerance-search", action="store_true",
+                   help="before the sweep, find the loosest rtol = atol of 1e-6..1e-9 that keeps the loop as given "
+                        "and 4 of the configurations within --within of the tight reference "
+                        "(ehsjax.tolerance_search), and sweep at it")
+    p.add_argument("--within", type=float, default=1e-8,
+                   help="largest |e - e_ref| [output units] that --tolerance-search accepts")
     add_sampled_loop(p)
     add_yes(p)
 
@@ -141,6 +149,25 @@ def _report(res, req: SweepRequest):
         print(f"(every configuration: {sampled_text(s)}, at most {s['interval_max_steps']} solver steps per interval)")
 
 
+def _report_search(found, options, unit):
+    """What `--tolerance-search` found, and how."""
+    within = f"{found['within']:g} {unit}".strip()
+    how = (f"on the loop as given and {len(found['members']) - 1} of the configurations, against the tight "
+           f"reference over [0, {found['t1']:g}] s on the {found['metric_dt']:g} s metric grid; "
+           f"{found['wall_s']:.1f} s")
+    if found["unchecked"]:
+        print(f"tolerance search: no tight reference finished for {'; '.join(found['unchecked'])}: not checked")
+    if found["rtol"] is None:
+        print(f"tolerance search: no rtol of {found['candidates']} keeps every checked run within {within} "
+              f"({how}); sweeping at {options.solver.text()}")
+        return
+    worst = max(r["max_abs_e_minus_e_ref"] for r in found["rows"] if r["rtol"] == found["rtol"])
+    steps = {s["rtol"]: s["median_steps"] for s in found["steps"]}[found["rtol"]]
+    print(f"tolerance search: rtol = atol = {found['rtol']:g} keeps every checked run within {within} "
+          f"(worst {worst:.2g} {unit}; median {steps:.0f} steps) {how}")
+    print("  (only the checked runs are compared with the reference; the rest of the sweep is not)")
+
+
 @dataclass(frozen=True)
 class SweepRequest:
     """Every checked input of `ehsjax sweep`: the loop, horizon and options (`common`), the
@@ -160,6 +187,22 @@ class SweepRequest:
     plot: str | None
     run_time: RunTime
     quiet: bool
+    within: float | None = None
+
+
+def _tolerance_search_bound(args, sampled) -> float | None:
+    """The bound of `--tolerance-search` (None without it), checked against the flags it excludes."""
+    if not args.tolerance_search:
+        return None
+    given = [f for f, v in (("--rtol", args.rtol), ("--atol", args.atol), ("--dt", args.dt)) if v is not None]
+    if given:
+        raise CLIError(f"--tolerance-search chooses the tolerance itself; leave out {', '.join(given)}")
+    if sampled is not None:
+        raise CLIError("--tolerance-search checks the continuous loop; it does not combine with --sample-period")
+    w = args.within
+    if not (isinstance(w, float) and math.isfinite(w) and w > 0):
+        raise CLIError(f"--within must be a positive number; got {w!r}")
+    return w
 
 
 def sweep_request(args) -> SweepRequest:
@@ -179,13 +222,14 @@ def sweep_request(args) -> SweepRequest:
     common = common_request(args, t1)
     sampled, options = sampled_loop_from(args, common.plant, common.controller, common.reference, t1, common.options)
     common = dataclasses.replace(common, options=options)
+    within = _tolerance_search_bound(args, sampled)
     values = _parameter_grid(args.param, args.random, seed, args.log, common.plant, common.controller)
     check_memory(t1, options, batch=min(chunk_size, values.size), what="--t1",
                  fix="shorten --t1 or lower --chunk-size")
     run_time = check_run_time(args.yes, common.controller_name, values.size, t1)
     folder = checkpoint_for(args.out, args.resume)
     return SweepRequest(common, sampled, values, args.metric, top, chunk_size, folder, bool(args.resume), args.out,
-                        args.plot, run_time, bool(args.quiet))
+                        args.plot, run_time, bool(args.quiet), within)
 
 
 def run(args) -> int:
@@ -198,9 +242,17 @@ def _execute(req: SweepRequest) -> int:
     print_run_time("sweep", req.run_time)
     start_checkpoint(req.checkpoint, req.resume)
     params = req.grid.values()
-    res = sweep(c.plant, c.controller, params, c.reference, c.t1, options=c.options, chunk_size=req.chunk_size,
+    options, found = c.options, None
+    if req.within is not None:
+        found = tolerance_search(c.plant, c.controller, c.reference, c.t1, params=params, options=c.options,
+                                 within=req.within)
+        _report_search(found, c.options, plant_units(c.plant).get("output", ""))
+        options = found["options"] or c.options
+    res = sweep(c.plant, c.controller, params, c.reference, c.t1, options=options, chunk_size=req.chunk_size,
                 progress=progress_bar("sweep"), checkpoint=req.checkpoint, resume=req.resume, sampled=req.sampled)
     res.meta["preset"] = c.preset
+    if found is not None:
+        res.meta["tolerance_search"] = {k: v for k, v in found.items() if k != "options"}
     atomic_write(req.out, res.save, ".npz")
     finish_checkpoint(req.checkpoint)
     _report(res, req)
