@@ -162,9 +162,28 @@ def test_gradient_finite_where_a_saturated_filter_sits_at_rest():
     assert np.all(np.isfinite(np.asarray(g))), g
 
 
+_UNCAPPED_GRADIENT = """
+import json, sys
+sys.path.insert(0, sys.argv[1])
+import jax, jax.numpy as jnp, numpy as np
+import ehsjax as ej
+from ehsjax._batch._tune import TUNE_OPTIONS
+from test_tune import SATURATED_POINT, _tuning_cost
+s = TUNE_OPTIONS.solver
+uncapped = ej.Options(solver=ej.Solver(s.method, dt=s.dt, rtol=s.rtol, atol=s.atol, stability_fraction=None),
+                      bounds=TUNE_OPTIONS.bounds, metric_dt=TUNE_OPTIONS.metric_dt)
+(val, ok), g = jax.jit(jax.value_and_grad(_tuning_cost(uncapped), has_aux=True))(jnp.log(jnp.asarray(SATURATED_POINT)))
+print(json.dumps({"ok": bool(ok), "value": float(val), "finite": np.isfinite(np.asarray(g)).tolist()}))
+"""
+
+
 @pytest.mark.slow
 def test_saturated_point_gradient_matches_fd_and_fails_without_the_cap():
-    from ehsjax._batch._tune import TUNE_OPTIONS
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
 
     f = _tuning_cost(None)
     lv = jnp.log(jnp.asarray(SATURATED_POINT))
@@ -176,14 +195,18 @@ def test_saturated_point_gradient_matches_fd_and_fails_without_the_cap():
     # d log(cost) / d log(gain): the large ones (1e-2..0.27) to 1e-3, all to the FD noise.
     np.testing.assert_allclose(g, fd, rtol=1e-3, atol=2e-6)
     assert np.max(np.abs(g)) > 0.1
-    # The mechanism: without the cap the same finite rollout has an all-NaN gradient.
-    s = TUNE_OPTIONS.solver
-    uncapped = ej.Options(solver=ej.Solver(s.method, dt=s.dt, rtol=s.rtol, atol=s.atol, stability_fraction=None),
-                          bounds=TUNE_OPTIONS.bounds, metric_dt=TUNE_OPTIONS.metric_dt)
-    fu = _tuning_cost(uncapped)
-    (val_u, ok_u), gu = jax.jit(jax.value_and_grad(fu, has_aux=True))(lv)
-    assert bool(ok_u) and np.isfinite(float(val_u))
-    assert not np.any(np.isfinite(np.asarray(gu)))
+    # The mechanism: without the cap the same finite rollout has an all-NaN gradient. The
+    # adjoint of the filter mode at rest starts from rounding, so whether it overflows depends
+    # on the kernels: it does with XLA's default (MLIR) CPU emitters, run here in a fresh
+    # process; with the LLVM IR emitters `import ehsjax` selects, this point's uncapped
+    # gradient happens to stay finite, and the cap is what makes it so by construction.
+    env = {**os.environ, "XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
+    proc = subprocess.run([sys.executable, "-c", _UNCAPPED_GRADIENT, str(Path(__file__).parent)], env=env,
+                          capture_output=True, text=True, timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    out = json.loads(proc.stdout.strip().splitlines()[-1])
+    assert out["ok"] and np.isfinite(out["value"])
+    assert not any(out["finite"])
 
 
 @pytest.mark.slow

@@ -61,8 +61,8 @@ class Solver(eqx.Module):
       controller-state rate `max |d f_i / d z_i|` at `t = 0` (e.g. `1/tau` of a
       command filter). A saturated filter sits exactly at rest, so the error
       estimate never sees its mode and would let the step grow past the stability
-      limit; the solution stays right, but the discrete adjoint of that mode then
-      grows without bound and gradients overflow to NaN. None: no cap.
+      limit; the solution stays right, but the discrete adjoint of that mode can then
+      grow without bound until gradients overflow to NaN. None: no cap.
     - `stall_rate`, `stall_window`, `stall_after` (adaptive methods): a run whose
       steps collapse stops early with code 4 ("stalled") instead of running out of
       its budget: after `stall_after` s of simulated time, more than
