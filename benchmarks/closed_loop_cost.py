@@ -641,28 +641,27 @@ def _loosest(rtols, error_of):
 
 def _matched_rows(t1, n_batch, repeat, seed, e_ref, ts_m, with_compiled):
     """ehsjax (Dopri8) and the compiled peer (LSODA) each at the loosest rtol of
-    MATCHED_RTOLS that keeps this loop's error signal within WITHIN of the tight
-    reference (searched on the same horizon), then timed: the comparison at matched
-    accuracy rather than at each solver's default."""
+    MATCHED_RTOLS within WITHIN of the tight reference (searched on the same horizon),
+    then timed: the comparison at matched accuracy rather than at each solver's default.
+    ehsjax's rtol is what `ehsjax.tolerance_search` answers for the batch (the loop as
+    given and 4 of its configurations checked); the peer's is searched on the loop as
+    given (it runs one configuration)."""
     plant, controller, reference = make_loop("proposed-revised")
-
-    def opts(r):
-        return ej.Options(solver=ej.Solver("dopri8", dt=1e-7, rtol=r, atol=r))
-
-    def err_ehsjax(r):
-        s = ej.simulate(plant, controller, reference, t1=t1, options=opts(r), save_dt=t1)
-        return float(np.max(np.abs(s.error_metric - e_ref))) if s.result == 0 else None
-
+    params = sample_gains(controller, SWEPT["proposed-revised"], n_batch, seed)
+    found = ej.tolerance_search(plant, controller, reference, t1, params=params, within=WITHIN,
+                                rtols=MATCHED_RTOLS)
     rows = {}
-    r_e, tried = _loosest(MATCHED_RTOLS, err_ehsjax)
-    if r_e is not None:
-        params = sample_gains(controller, SWEPT["proposed-revised"], n_batch, seed)
-        kw = dict(t1=t1, chunk_size=n_batch, progress=None, with_margins=False, options=opts(r_e))
+    if found["options"] is not None:
+        kw = dict(t1=t1, chunk_size=n_batch, progress=None, with_margins=False, options=found["options"])
         ej.sweep(plant, controller, params, reference, **kw)  # compile
         res, w, c, _ = _timed(lambda: ej.sweep(plant, controller, params, reference, **kw), 1)
+        worst = {f"{r:g}": max(x["max_abs_e_minus_e_ref"] for x in found["rows"] if x["rtol"] == r)
+                 for r in MATCHED_RTOLS if any(x["rtol"] == r for x in found["rows"])}
         rows[f"matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within {WITHIN:g} m "
              f"({n_batch} configurations, per configuration)"] = {
-            "wall_s": w / n_batch, "cpu_s": c / n_batch, "rtol": r_e, "errors_by_rtol_m": tried,
+            "wall_s": w / n_batch, "cpu_s": c / n_batch, "rtol": found["rtol"],
+            "how": "ehsjax.tolerance_search: the loop as given and 4 of the configurations checked",
+            "checked": found["members"], "worst_error_of_the_checked_by_rtol_m": worst,
             "n_success": int(np.sum(res.result == 0)), "steps_per_config_median": float(np.median(res.num_steps))}
     if with_compiled:
         rows.update(_compiled_matched(t1, ts_m, e_ref, repeat))
