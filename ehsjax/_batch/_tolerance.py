@@ -2,8 +2,9 @@
 of a tight reference, checked on the loop as given and on members of a batch.
 
 The default solver's rtol = atol = 1e-9 is what the package's most demanding loop (the
-PID) needs for 1e-8 m; many loops, `proposed-revised` among them, meet 1e-8 m at 1e-6
-with about half the steps. `tolerance_search` measures that for the user's own loop
+PID) needs for 1e-8 m; other loops need less, but how much less can change across a
+batch (`proposed-revised` as given meets 1e-8 m at 1e-6, some of its configurations with
+the gains +-20 % only at 1e-7). `tolerance_search` measures that for the user's own loop
 before a large sweep: for each candidate rtol (loosest first) it runs the checked
 members with the options' solver at `rtol = atol = candidate`, compares the error
 signal `e = x1 - x1d` on the metric grid with the tight reference's, and returns the
@@ -22,7 +23,7 @@ from .._core._validate import check_integer, check_real
 from .._loop._continuous import simulate
 from .._loop._options import DEFAULT_OPTIONS, REFERENCE_SOLVER, Options, Solver, check_horizon
 from .._plant._base import plant_reference
-from ._params import resolve, validate_values
+from ._params import configure, resolve, validate_values
 
 DEFAULT_RTOLS = (1e-6, 1e-7, 1e-8, 1e-9)
 # Where REFERENCE_SOLVER does not finish (it is unscaled; the order-4 valve plant needs
@@ -143,9 +144,7 @@ def _check_search(plant, controller, params, members, seed, within, rtols, optio
     n = n.pop()
     picks = np.sort(np.random.default_rng(seed).choice(n, size=min(members, n), replace=False))
     for i in picks:
-        values = {a.name: float(col[i]) for a, col in zip(addresses, columns, strict=True)}
-        p = plant.replace(**{k: v for (k, v), a in zip(values.items(), addresses, strict=True) if a.owner == "plant"})
-        gains = {k: v for (k, v), a in zip(values.items(), addresses, strict=True) if a.owner == "controller"}
-        c = controller.with_gains(gains) if gains else controller
-        checked.append((f"configuration {int(i)}: " + ", ".join(f"{k}={v:.6g}" for k, v in values.items()), p, c))
+        row = [float(col[i]) for col in columns]
+        p, c = configure(plant, controller, addresses, row)  # as `sweep` sets them
+        checked.append((f"configuration {int(i)}: " + ", ".join(f"{k}={v:.6g}" for k, v in zip(names, row)), p, c))
     return checked, rtols, within
