@@ -19,7 +19,7 @@ from .._core._result import Result
 from .._core._results import DIVERGED, RESULT_CODES, SUCCESS, result_code
 from .._plant._base import plant_reference, plant_units
 from ._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
-from ._state import Packing, check_loop, initial, packing
+from ._state import Packing, check_loop, initial, packing, traced_once
 
 
 @dataclasses.dataclass
@@ -80,7 +80,7 @@ def scaled_terms(pack: Packing):
     def state(t, z, args):
         return z * args[3]
 
-    return field, error_and_u, state
+    return traced_once(field), traced_once(error_and_u), state
 
 
 def _divergence_event(bounds, p: int):

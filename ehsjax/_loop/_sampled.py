@@ -90,7 +90,7 @@ from .._core._results import result_code, tree_finite
 from .._core._validate import check_integer, check_real
 from .._plant._base import plant_reference, plant_units
 from ._options import DEFAULT_OPTIONS, Options, Solver, check_horizon
-from ._state import check_loop, packing
+from ._state import check_loop, packing, traced_once
 
 MAX_SAMPLES = 10_000_000
 
@@ -309,7 +309,7 @@ def _interval_system(plant, controller, reference, is_digital, scaled):
             plant_, _, _, u_held, _, S = args
             return plant_.dynamics(t, z * S, u_held) / S
 
-        return zfield, (lambda y: y / S_p), (lambda z: (z * S_p, None)), S_p
+        return traced_once(zfield), (lambda y: y / S_p), (lambda z: (z * S_p, None)), S_p
     pack = packing(plant, controller, reference, scaled)
 
     def zfield(t, z, args):
@@ -317,7 +317,7 @@ def _interval_system(plant, controller, reference, is_digital, scaled):
         dy = _interval_field(t, pack.unravel(z * S), args[:-1])
         return ravel_pytree(dy)[0] / S
 
-    return zfield, pack.scale, pack.unscale, pack.S
+    return traced_once(zfield), pack.scale, pack.unscale, pack.S
 
 
 def _divergence_event(p, bounds):

@@ -1,0 +1,110 @@
+"""How long the first call of `simulate`, `sweep` and `tune` takes in a fresh process
+(tracing, XLA compilation and one run), and a second call with new values.
+
+Each round starts one Python process per call, in turn; each process imports ehsjax,
+builds `proposed-revised` on preset `paper` and times:
+
+- `simulate`: the README quickstart, t1 = 4 s; then again with kappa1 = 510;
+- `sweep`: 8 configurations of kappa1 in [400, 600], t1 = 1 s; then kappa1 in [450, 650];
+- `tune`: 3 steps over t1 = 1 s (7 gains, one start, reverse mode); then 3 steps from kappa1 = 510
+  (`tune` builds its programs per call, so its second call compiles them again).
+
+`--source DIR` imports ehsjax from another checkout (e.g. a `git worktree` of an
+earlier commit), so that two versions can be timed on the same machine in one session;
+the record names the folder and its commit.
+
+    python benchmarks/first_calls.py --repeat 2 --json docs/first_calls.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from _common import check_json_path, emit, log, machine_record
+
+CHILD = r"""
+import json, sys, time
+import numpy as np
+t0 = time.perf_counter()
+import ehsjax as ej
+t_import = time.perf_counter() - t0
+plant = ej.ehs_preset("paper")
+c = ej.make_controller("proposed-revised", plant)
+kind = sys.argv[1]
+def run(c, shift):
+    if kind == "simulate":
+        s = ej.simulate(plant, c, t1=4.0)
+        return {"max_abs_error_steady": s.metrics["max_abs_error_steady"], "num_steps": s.stats["num_steps"]}
+    if kind == "sweep":
+        r = ej.sweep(plant, c, {"kappa1": np.linspace(400.0, 600.0, 8) + shift}, t1=1.0)
+        return {"rms_error_steady": [float(v) for v in r.metrics["rms_error_steady"]]}
+    r = ej.tune(plant, c, t1=1.0, steps=3)
+    return {"cost_history": [float(np.min(v)) for v in r.history["cost"]]}
+t = time.perf_counter(); first = run(c, 0.0); t_first = time.perf_counter() - t
+t = time.perf_counter(); second = run(c.with_gains({"kappa1": 510.0}), 50.0); t_second = time.perf_counter() - t
+print(json.dumps({"import_s": t_import, "first_call_s": t_first, "second_call_s": t_second,
+                  "first": first, "second": second, "ehsjax_file": ej.__file__}))
+"""
+
+KINDS = ("simulate", "sweep", "tune")
+
+
+def _git_head(folder: Path) -> str | None:
+    out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=folder)
+    return out.stdout.strip() or None
+
+
+def _child(kind: str, source: Path | None) -> dict:
+    env = dict(os.environ)
+    if source is not None:
+        env["PYTHONPATH"] = str(source) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    load = os.getloadavg()[0]
+    # From a neutral folder: `python -c` puts the working folder first on the path.
+    out = subprocess.run([sys.executable, "-c", CHILD, kind], capture_output=True, text=True, check=True, env=env,
+                         cwd=tempfile.gettempdir())
+    row = json.loads(out.stdout.strip().splitlines()[-1])
+    row["load_average_1_min_at_start"] = load
+    return row
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=int, default=2, help="rounds; each runs every call once, in a new process")
+    ap.add_argument("--source", default=None, help="import ehsjax from this checkout instead of the installed one")
+    ap.add_argument("--json", default=None)
+    a = ap.parse_args()
+    check_json_path(a.json)
+    if a.repeat < 1:
+        raise SystemExit(f"--repeat must be >= 1; got {a.repeat}")
+    source = Path(a.source).resolve() if a.source else None
+    if source is not None and not (source / "ehsjax" / "__init__.py").is_file():
+        raise SystemExit(f"--source: no ehsjax package in {str(source)!r}")
+    runs = {k: [] for k in KINDS}
+    for r in range(a.repeat):
+        for k in KINDS:
+            row = _child(k, source)
+            runs[k].append(row)
+            log(f"round {r}: {k}: first {row['first_call_s']:.2f} s, second {row['second_call_s']:.2f} s")
+    doc = {
+        "what": __doc__.split("\n\n")[0].replace("\n", " "),
+        "machine": machine_record(),
+        "source": str(source) if source else "the installed ehsjax",
+        "source_git_head": _git_head(source) if source else None,
+        "reported": "the fastest process of each call (the least disturbed by other jobs)",
+        "calls": {k: {"first_call_s": min(x["first_call_s"] for x in v),
+                      "second_call_s": min(x["second_call_s"] for x in v),
+                      "median_first_call_s": float(np.median([x["first_call_s"] for x in v])),
+                      "runs": v} for k, v in runs.items()},
+    }
+    emit(doc, a.json)
+
+
+if __name__ == "__main__":
+    main()
