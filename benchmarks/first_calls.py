@@ -9,11 +9,13 @@ builds `proposed-revised` on preset `paper` and times:
 - `tune`: 3 steps over t1 = 1 s (7 gains, one start, reverse mode); then 3 steps from kappa1 = 510
   (`tune` builds its programs per call, so its second call compiles them again).
 
-`--source DIR` imports ehsjax from another checkout (e.g. a `git worktree` of an
-earlier commit), so that two versions can be timed on the same machine in one session;
-the record names the folder and its commit.
+`--compare DIR` also times ehsjax imported from another checkout (e.g. a `git worktree`
+of an earlier commit), each call with the two versions in turn in every round, so that
+they are measured on the same machine at the same time; the record names the folder and
+its commit.
 
-    python benchmarks/first_calls.py --repeat 2 --json docs/first_calls.json
+    git worktree add /tmp/before <commit>
+    python benchmarks/first_calls.py --repeat 2 --compare /tmp/before --json docs/first_calls.json
 """
 
 from __future__ import annotations
@@ -74,35 +76,44 @@ def _child(kind: str, source: Path | None) -> dict:
     return row
 
 
+def _summary(rows: list[dict]) -> dict:
+    return {"first_call_s": min(x["first_call_s"] for x in rows),
+            "second_call_s": min(x["second_call_s"] for x in rows),
+            "median_first_call_s": float(np.median([x["first_call_s"] for x in rows])), "runs": rows}
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2, help="rounds; each runs every call once, in a new process")
-    ap.add_argument("--source", default=None, help="import ehsjax from this checkout instead of the installed one")
+    ap.add_argument("--compare", default=None, help="also time ehsjax imported from this checkout")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     check_json_path(a.json)
     if a.repeat < 1:
         raise SystemExit(f"--repeat must be >= 1; got {a.repeat}")
-    source = Path(a.source).resolve() if a.source else None
-    if source is not None and not (source / "ehsjax" / "__init__.py").is_file():
-        raise SystemExit(f"--source: no ehsjax package in {str(source)!r}")
-    runs = {k: [] for k in KINDS}
+    other = Path(a.compare).resolve() if a.compare else None
+    if other is not None and not (other / "ehsjax" / "__init__.py").is_file():
+        raise SystemExit(f"--compare: no ehsjax package in {str(other)!r}")
+    versions = {"installed": None} | ({str(other): other} if other else {})
+    runs = {v: {k: [] for k in KINDS} for v in versions}
     for r in range(a.repeat):
         for k in KINDS:
-            row = _child(k, source)
-            runs[k].append(row)
-            log(f"round {r}: {k}: first {row['first_call_s']:.2f} s, second {row['second_call_s']:.2f} s")
+            for v, source in versions.items():
+                row = _child(k, source)
+                runs[v][k].append(row)
+                log(f"round {r}: {k} ({v}): first {row['first_call_s']:.2f} s, second {row['second_call_s']:.2f} s")
     doc = {
-        "what": __doc__.split("\n\n")[0].replace("\n", " "),
+        "what": " ".join(__doc__.split("\n\n")[0].split()),
         "machine": machine_record(),
-        "source": str(source) if source else "the installed ehsjax",
-        "source_git_head": _git_head(source) if source else None,
-        "reported": "the fastest process of each call (the least disturbed by other jobs)",
-        "calls": {k: {"first_call_s": min(x["first_call_s"] for x in v),
-                      "second_call_s": min(x["second_call_s"] for x in v),
-                      "median_first_call_s": float(np.median([x["first_call_s"] for x in v])),
-                      "runs": v} for k, v in runs.items()},
+        "versions": {v: {"folder": str(s) if s else "the installed ehsjax",
+                         "git_head": _git_head(s) if s else machine_record()["git_head"]} for v, s in versions.items()},
+        "reported": "the fastest process of each call and version (the least disturbed by other jobs)",
+        "calls": {v: {k: _summary(rows) for k, rows in per.items()} for v, per in runs.items()},
     }
+    if other is not None:
+        doc["first_call_ratio_compared_over_installed"] = {
+            k: doc["calls"][str(other)][k]["first_call_s"] / doc["calls"]["installed"][k]["first_call_s"]
+            for k in KINDS}
     emit(doc, a.json)
 
 

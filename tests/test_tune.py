@@ -3,6 +3,7 @@ equal to finite differences, plain and under vmap; the constraints, bad input an
 report of a non-finite gradient; the tracking terms; and gradients through the sampled
 (digital) loop, `tune(..., sampled=SampledLoop(...))`."""
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -248,6 +249,7 @@ def test_tune_reports_a_nonfinite_gradient_of_a_finite_rollout(monkeypatch):
         return tr + 0.0 * nan_slope(values[0]), ef, ch, rms, ceiling, ok
 
     monkeypatch.setattr(T, "rollout_terms", poisoned)
+    eqx.clear_caches()  # tune's compiled programs are kept from call to call; trace the poisoned cost
     lines = []
     res = T.tune(ej.ehs_preset("paper"), ej.PID(), ["Kp"], t1=0.1, steps=1, log=lines.append)
     assert res.history["nonfinite_gradient"].shape == (2, 1)

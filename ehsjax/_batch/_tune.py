@@ -9,6 +9,7 @@ measured penalty, several initial guesses are tuned at once with `vmap`.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import NamedTuple
 
@@ -31,7 +32,7 @@ from ._params import configure
 from ._tuning_setup import (
     TunedGains,
     describe_optimiser,
-    guarded_step,
+    guarded_update,
     iterate,
     margin_penalty,
     normalisations,
@@ -204,8 +205,8 @@ def tune(
     problem = _checked_problem(plant, controller, params, reference, t1, steps=steps, starts=starts, spread=spread,
                                seed=seed, learning_rate=learning_rate, weights=weights, options=options,
                                sampled=sampled, adjoint=adjoint)
-    cost_fn, norms = _normalised_cost(problem)
-    return _descend(problem, cost_fn, norms, log)
+    step, norms = _normalised_cost(problem)
+    return _descend(problem, step, norms, log)
 
 
 class _Problem(NamedTuple):
@@ -275,35 +276,68 @@ def _checked_problem(plant, controller, params, reference, t1, *, steps, starts,
                     weights, steps, spread, seed, learning_rate, adjoint)
 
 
+class _CostLoop(NamedTuple):
+    """What the tuning cost reads: passed to `tune`'s jitted functions as an argument
+    (arrays traced, the rest static), so that a later `tune` of the same structure and
+    horizon reuses their compiled programs instead of compiling them again."""
+
+    plant: object
+    controller: object
+    reference: object
+    t1: float
+    addresses: tuple
+    lows: np.ndarray
+    options: Options
+    sampled: SampledLoop | None
+    weights: CostWeights
+    adjoint: object
+
+
+def _evaluate(cl: _CostLoop, w):
+    """`rollout_terms` of one start at the unconstrained gains `w`."""
+    ts = metric_grid(cl.t1, cl.options.metric_dt)
+    steady, _ = cl.options.windows(cl.t1)
+    return rollout_terms(cl.plant, cl.controller, cl.addresses, to_constrained(w, cl.lows), cl.reference, cl.t1, ts,
+                         cl.options, steady, cl.weights.term(), sampled=cl.sampled, adjoint=cl.adjoint)
+
+
+@eqx.filter_jit
+def _initial_terms(cl: _CostLoop, w):
+    return jax.vmap(lambda x: _evaluate(cl, x))(w)
+
+
+def _cost(cl: _CostLoop, norms, ceiling0):
+    """The cost `w -> (J, (rms, ceiling, ok))` of one start, each term over its scale."""
+
+    def cost_fn(w):
+        tr, ef, ch, rms, ceiling, ok = _evaluate(cl, w)
+        wt = cl.weights
+        j = weighted_terms(wt, norms, tr, ef, ch) + margin_penalty(wt, norms, ceiling0, ceiling)
+        return jnp.where(ok, j, jnp.inf), (rms, ceiling, ok)
+
+    return cost_fn
+
+
+@eqx.filter_jit
+def _tune_step(cl: _CostLoop, norms, ceiling0, learning_rate: float, w, state):
+    return guarded_update(_cost(cl, norms, ceiling0), optimiser(learning_rate), w, state, batched=True)
+
+
 def _normalised_cost(pb: _Problem):
-    """The cost `w -> (J, (rms, ceiling, ok))` of one start, each term normalised by its
-    value at the first initial guess (which must give a finished rollout), and those
-    normalisations `(tracking, effort, chattering, margin)`."""
-    ts = jnp.asarray(metric_grid(pb.t1, pb.options.metric_dt))
-    steady, _ = pb.options.windows(pb.t1)
-    lows, wt = pb.gains.lows, pb.weights
-
-    def evaluate(w):
-        v = to_constrained(w, lows)
-        return rollout_terms(pb.plant, pb.controller, pb.gains.addresses, v, pb.reference, pb.t1, ts, pb.options,
-                             steady, wt.term(), sampled=pb.sampled, adjoint=pb.adjoint)
-
-    tr0, ef0, ch0, _, ceil0, ok0 = jax.jit(jax.vmap(evaluate))(to_unconstrained(pb.inits, lows))
+    """The tuning step `(w, state) -> ...` of every start at once (see `guarded_update`),
+    each cost term normalised by its value at the first initial guess (which must give a
+    finished rollout), and those normalisations `(tracking, effort, chattering, margin)`."""
+    cl = _CostLoop(pb.plant, pb.controller, pb.reference, pb.t1, pb.gains.addresses, np.asarray(pb.gains.lows),
+                   pb.options, pb.sampled, pb.weights, pb.adjoint)
+    tr0, ef0, ch0, _, ceil0, ok0 = _initial_terms(cl, to_unconstrained(pb.inits, pb.gains.lows))
     if not bool(ok0[0]):
         raise ValueError("the initial gains give a rollout that does not finish (diverges or exhausts the step "
                          "budget); tuning needs a working starting point")
     norms = normalisations(tr0[0], ef0[0], ch0[0], ceil0[0])
-
-    def cost_fn(w):
-        tr, ef, ch, rms, ceiling, ok = evaluate(w)
-        j = weighted_terms(wt, norms, tr, ef, ch) + margin_penalty(wt, norms, ceil0[0], ceiling)
-        j = jnp.where(ok, j, jnp.inf)
-        return j, (rms, ceiling, ok)
-
-    return cost_fn, norms
+    return functools.partial(_tune_step, cl, jnp.asarray(norms), ceil0[0], pb.learning_rate), norms
 
 
-def _descend(pb: _Problem, cost_fn, norms, log) -> TuneResult:
+def _descend(pb: _Problem, step, norms, log) -> TuneResult:
     """Adam from every start at once (see `iterate`), with the history, the events (a
     finite rollout with a non-finite gradient: a numerical failure of the gradient, not of
     the gains, never skipped silently) and the log line of each iteration."""
@@ -335,7 +369,7 @@ def _descend(pb: _Problem, cost_fn, norms, log) -> TuneResult:
                 f"({time.perf_counter() - t_start:.0f} s)")
 
     opt = optimiser(pb.learning_rate)
-    best_w, best_j, stopped = iterate(guarded_step(cost_fn, opt, batched=True), to_unconstrained(pb.inits, lows),
+    best_w, best_j, stopped = iterate(step, to_unconstrained(pb.inits, lows),
                                       opt, lows=lows, names=names, steps=pb.steps, learning_rate=pb.learning_rate,
                                       record=record, log=log)
     final = np.asarray(to_constrained(jnp.asarray(best_w), lows))

@@ -126,25 +126,30 @@ def describe_optimiser(learning_rate: float) -> str:
     return f"adam(lr={learning_rate}) + clip_by_global_norm(1) + skip non-finite"
 
 
-def guarded_step(cost_fn, opt, *, batched: bool):
-    """One jitted optimiser step of `cost_fn` (`w -> (cost, aux)`), over a leading axis
-    of starts where `batched`. A start whose cost or gradient is not finite keeps its
-    `w` (rejected step). Returns `step(w, state) -> (w, state, cost, aux, good,
-    gradient_finite)`, the last three at the `w` given."""
+def guarded_update(cost_fn, opt, w, state, *, batched: bool):
+    """One optimiser step of `cost_fn` (`w -> (cost, aux)`) from `w`, over a leading axis
+    of starts where `batched` (traceable). A start whose cost or gradient is not finite
+    keeps its `w` (rejected step). Returns `(w, state, cost, aux, good, gradient_finite)`,
+    the last four at the `w` given."""
     value_and_grad = jax.value_and_grad(cost_fn, has_aux=True)
     update = opt.update
     if batched:
         value_and_grad, update = jax.vmap(value_and_grad), jax.vmap(update)
+    (j, aux), g = value_and_grad(w)
+    grad_finite = jnp.all(jnp.isfinite(g), axis=-1)
+    good = jnp.isfinite(j) & grad_finite
+    g = jnp.where(good[..., None], g, 0.0)
+    updates, state = update(g, state, w)
+    updates = jnp.where(good[..., None], updates, 0.0)
+    return optax.apply_updates(w, updates), state, j, aux, good, grad_finite
+
+
+def guarded_step(cost_fn, opt, *, batched: bool):
+    """`guarded_update` of `cost_fn` as a jitted `step(w, state)`."""
 
     @eqx.filter_jit
     def step(w, state):
-        (j, aux), g = value_and_grad(w)
-        grad_finite = jnp.all(jnp.isfinite(g), axis=-1)
-        good = jnp.isfinite(j) & grad_finite
-        g = jnp.where(good[..., None], g, 0.0)
-        updates, state = update(g, state, w)
-        updates = jnp.where(good[..., None], updates, 0.0)
-        return optax.apply_updates(w, updates), state, j, aux, good, grad_finite
+        return guarded_update(cost_fn, opt, w, state, batched=batched)
 
     return step
 
