@@ -327,13 +327,15 @@ QUOTES += [
          "fresh_process.first_call_s", lambda v: f"{v:.1f}"),
         ("docs/benchmarks.md", "(5.3 s for the first call, 1.42 s", "docs/closed_loop_cost_full_run.json",
          "fresh_process.warm_wall_s", lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| `import ehsjax` | 1.96 s |", "docs/quickstart_timing.json", "runs.2.import_s",
+        ("docs/benchmarks.md", "| `import ehsjax` | 2.07 s |", "docs/quickstart_timing.json", "runs.0.import_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| first call (tracing, compilation and one run) | 8.31 s |", "docs/quickstart_timing.json", "runs.2.first_simulate_s",
+        ("docs/benchmarks.md", "| first call (tracing, compilation and one run) | 5.90 s |", "docs/quickstart_timing.json",
+         "runs.0.first_simulate_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| second call, new gain values (no recompilation) | 1.57 s |", "docs/quickstart_timing.json", "runs.2.second_simulate_new_gains_s",
+        ("docs/benchmarks.md", "| second call, new gain values (no recompilation) | 1.59 s |", "docs/quickstart_timing.json",
+         "runs.0.second_simulate_new_gains_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "over t1 = 4 s\n(41 726 steps", "docs/quickstart_timing.json", "runs.2.num_steps",
+        ("docs/benchmarks.md", "over t1 = 4 s\n(41 628 steps", "docs/quickstart_timing.json", "runs.0.num_steps",
          lambda v: f"{v:,}".replace(",", " ")),
         ("docs/benchmarks.md", "(6.60 against 6.71 forward runs)", "docs/continuous_adjoint.json",
          "rows.continuous adjoint, backward Tsit5 at rtol 1e-04.over_forward_cpu", lambda v: f"{v:.2f}"),
@@ -750,24 +752,24 @@ TUNE_T = "docs/tune_timing.json"
 _TR, _TA = "settings.reverse mode (the default).", "settings.continuous adjoint (--gradient adjoint)."
 QUOTES += [
     ("docs/benchmarks.md", text, TUNE_T, key, fmt) for text, key, fmt in [
-        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "median_wall_s", lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "median_cpu_s", lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "runs.0.tune_wall_time_s",
+        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "median_wall_s", lambda v: f"{v:.1f}"),
+        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "median_cpu_s", lambda v: f"{v:.1f}"),
+        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "runs.0.tune_wall_time_s",
          lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 97.9 | 118.2 | 82.6 | 0.20542 |", _TR + "runs.0.cost_history.15",
+        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "runs.0.cost_history.15",
          lambda v: f"{v:.5f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "median_wall_s",
+        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "median_wall_s",
          lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "median_cpu_s",
+        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "median_cpu_s",
          lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "runs.0.tune_wall_time_s",
+        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "runs.0.tune_wall_time_s",
          lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 43.2 | 64.3 | 28.1 | 0.20542 |", _TA + "runs.0.cost_history.15",
+        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "runs.0.cost_history.15",
          lambda v: f"{v:.5f}"),
-        ("One round, the two in turn (load average 1.4 at", "machine.load_average_1_5_15_min_at_start.0",
+        ("One round, the two in turn (load average 1.1 at", "machine.load_average_1_5_15_min_at_start.0",
          lambda v: f"{v:.1f}"),
         ("command takes 2.3x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
-        ("within 3.9e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
+        ("within 4.0e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
         ("tuned gains within 5.0e-05", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
     ]
 ]
@@ -831,6 +833,30 @@ QUOTES += [("README.md", text, TSR, key, fmt) for text, key, fmt in [
     ("it answered 1e-7, all 64", "search.rtol", lambda v: f"{v:.0e}".replace("e-0", "e-")),
     ("the sweep took 1.43x less CPU time", "sweep.default_over_found_cpu", lambda v: f"{v:.2f}"),
 ]]
+
+
+# docs/benchmarks.md, "First calls", against docs/first_calls.json
+FCS = "docs/first_calls.json"
+_FN, _FB = "calls.installed.", "calls./tmp/wt_parent."
+_FROWS = [("| `simulate`, 4 s | 5.77 | 6.45 | 1.12 | 1.60 | 1.60 |", "simulate"),
+          ("| `sweep`, 8 x 1 s | 8.66 | 10.44 | 1.21 | 0.62 | 0.62 |", "sweep"),
+          ("| `tune`, 3 steps, 1 s | 24.27 | 27.91 | 1.15 | 5.99 | 26.38 |", "tune")]
+QUOTES += [
+    ("docs/benchmarks.md", row, FCS, f"{prefix}{kind}.{m}", lambda v: f"{v:.2f}")
+    for row, kind in _FROWS for prefix in (_FN, _FB) for m in ("first_call_s", "second_call_s")
+] + [
+    ("docs/benchmarks.md", row, FCS, f"first_call_ratio_compared_over_installed.{kind}", lambda v: f"{v:.2f}")
+    for row, kind in _FROWS
+] + [
+    ("docs/benchmarks.md", "[`first_calls.json`](first_calls.json) (load average 1.2 at", FCS,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "this first call 1.12x faster", FCS, "first_call_ratio_compared_over_installed.simulate",
+     lambda v: f"{v:.2f}"),
+    ("docs/sweeps-and-tuning.md", "took 24.3 s the first time and 6.0 s the second", FCS,
+     _FN + "tune.first_call_s", lambda v: f"{v:.1f}"),
+    ("docs/sweeps-and-tuning.md", "took 24.3 s the first time and 6.0 s the second", FCS,
+     _FN + "tune.second_call_s", lambda v: f"{v:.1f}"),
+]
 
 
 def _value(kept: str, key: str):
