@@ -7,7 +7,8 @@ builds `proposed-revised` on preset `paper` and times:
 - `simulate`: the README quickstart, t1 = 4 s; then again with kappa1 = 510;
 - `sweep`: 8 configurations of kappa1 in [400, 600], t1 = 1 s; then kappa1 in [450, 650];
 - `tune`: 3 steps over t1 = 1 s (7 gains, one start, reverse mode); then 3 steps from kappa1 = 510
-  (`tune` builds its programs per call, so its second call compiles them again).
+  (`tune` builds its programs per call, so its second call compiles them again);
+- `tune_robust`: PID, Kp, 4 training plants, 2 steps over t1 = 0.5 s, no certificate; then from Kp x 1.1.
 
 `--compare DIR` also times ehsjax imported from another checkout (e.g. a `git worktree`
 of an earlier commit), each call with the two versions in turn in every round, so that
@@ -47,15 +48,20 @@ def run(c, shift):
     if kind == "sweep":
         r = ej.sweep(plant, c, {"kappa1": np.linspace(400.0, 600.0, 8) + shift}, t1=1.0)
         return {"rms_error_steady": [float(v) for v in r.metrics["rms_error_steady"]]}
-    r = ej.tune(plant, c, t1=1.0, steps=3)
-    return {"cost_history": [float(np.min(v)) for v in r.history["cost"]]}
+    if kind == "tune":
+        r = ej.tune(plant, c, t1=1.0, steps=3)
+        return {"cost_history": [float(np.min(v)) for v in r.history["cost"]]}
+    pid = ej.PID() if shift == 0.0 else ej.PID().with_gains({"Kp": 1.1 * float(ej.PID().Kp)})
+    r = ej.tune_robust(plant, pid, ej.Spec(e_max=1e-3, u_max=500.0), ("Kp",), train_samples=4, steps=2, t1=0.5,
+                       certify_samples=0)
+    return {"cost_history": [float(v) for v in r.history["cost"]]}
 t = time.perf_counter(); first = run(c, 0.0); t_first = time.perf_counter() - t
 t = time.perf_counter(); second = run(c.with_gains({"kappa1": 510.0}), 50.0); t_second = time.perf_counter() - t
 print(json.dumps({"import_s": t_import, "first_call_s": t_first, "second_call_s": t_second,
                   "first": first, "second": second, "ehsjax_file": ej.__file__}))
 """
 
-KINDS = ("simulate", "sweep", "tune")
+KINDS = ("simulate", "sweep", "tune", "tune_robust")
 
 
 def _git_head(folder: Path) -> str | None:

@@ -20,9 +20,11 @@ whatever the tuning.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import NamedTuple
 
+import equinox as eqx
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -44,7 +46,7 @@ from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, check_
 from ._tuning_setup import (
     TunedGains,
     describe_optimiser,
-    guarded_step,
+    guarded_update,
     iterate,
     margin_penalty,
     normalisations,
@@ -182,8 +184,8 @@ def tune_robust(plant, controller, spec: Spec, params=DEFAULT_PARAMS, *, train_s
         aggregate=aggregate, temperature=temperature, steps=steps, learning_rate=learning_rate, weights=weights,
         spec_weight=spec_weight, spec_target=spec_target, certify_samples=certify_samples,
         certify_seed=certify_seed, epsilon=epsilon, beta=beta, chunk_size=chunk_size))
-    cost_fn, norms = _training_cost(pb)
-    return _certified(pb, norms, *_descend(pb, cost_fn, log))
+    step, norms = _training_cost(pb)
+    return _certified(pb, norms, *_descend(pb, step, log))
 
 
 class _Problem(NamedTuple):
@@ -237,57 +239,94 @@ def _checked_problem(plant, controller, spec, params, reference, t1, options, ce
                     without_bounds(options), certify_options, s)
 
 
-def _training_cost(pb: _Problem):
-    """The aggregated training cost `w -> (J, (mean rms, smallest smooth margin))`, each
-    term normalised by its mean over the training plants at the initial gains (which must
-    give a finished rollout on every one), and those normalisations."""
-    s, lows, spec, wt = pb.s, pb.gains.lows, pb.spec, pb.s["weights"]
-    thetas = jnp.asarray(np.stack([pb.draws[n] for n in pb.train_box], axis=1))
-    ts = jnp.asarray(metric_grid(pb.t1, pb.options.metric_dt))
-    steady, _ = pb.options.windows(pb.t1)
-    has_design = pb.controller.observer_design() is not None
+class _TrainingLoop(NamedTuple):
+    """What the training cost reads: passed to `tune_robust`'s jitted functions as an
+    argument (arrays traced, the rest static), so that a later call of the same structure,
+    horizon, settings and number of training plants reuses their compiled programs."""
 
-    def per_plant(v, theta):
-        p, c = configure(pb.plant, pb.controller, pb.addresses, jnp.concatenate([v, theta]))
-        _, em, code, _ = rollout(p, c, pb.reference, pb.t1, None, ts, pb.options)
-        tr, ef, ch, rms, fin = _raw_terms(ts, em, steady, wt.term())
-        sm = surrogate_margins(spec, ts, em, code, steady)
-        hinge = sum(jnp.maximum(s["spec_target"] - sm[k], 0.0) ** 2 for k in spec.names)
-        smallest = jnp.min(jnp.stack([sm[k] for k in spec.names]))
-        return tr, ef, ch, rms, hinge, smallest, fin & (code == 0)
+    plant: object
+    controller: object
+    spec: Spec
+    reference: object
+    t1: float
+    gain_addresses: tuple
+    addresses: tuple  # the tuned gains', then the training plant parameters'
+    lows: np.ndarray
+    thetas: np.ndarray  # (plants, parameters)
+    options: Options
+    weights: CostWeights
+    spec_weight: float
+    spec_target: float
+    aggregate: str
+    temperature: float
 
-    def terms(w):
-        v = to_constrained(w, lows)
-        if not has_design:
-            ceiling = jnp.zeros(())
+
+def _per_plant(tl: _TrainingLoop, v, theta):
+    """The cost terms, the spec's hinge, the smallest smooth margin and `ok` of one training plant."""
+    ts = metric_grid(tl.t1, tl.options.metric_dt)
+    steady, _ = tl.options.windows(tl.t1)
+    p, c = configure(tl.plant, tl.controller, tl.addresses, jnp.concatenate([v, theta]))
+    _, em, code, _ = rollout(p, c, tl.reference, tl.t1, None, ts, tl.options)
+    tr, ef, ch, rms, fin = _raw_terms(ts, em, steady, tl.weights.term())
+    sm = surrogate_margins(tl.spec, ts, em, code, steady)
+    hinge = sum(jnp.maximum(tl.spec_target - sm[k], 0.0) ** 2 for k in tl.spec.names)
+    smallest = jnp.min(jnp.stack([sm[k] for k in tl.spec.names]))
+    return tr, ef, ch, rms, hinge, smallest, fin & (code == 0)
+
+
+def _terms(tl: _TrainingLoop, w):
+    v = to_constrained(w, tl.lows)
+    if tl.controller.observer_design() is None:
+        ceiling = jnp.zeros(())
+    else:
+        ceiling = margins_of(configure(tl.plant, tl.controller, tl.gain_addresses, v)[1],
+                             tl.plant)["observer_upper_bound"]
+    return jax.vmap(lambda theta: _per_plant(tl, v, theta))(tl.thetas), ceiling
+
+
+_initial_terms = eqx.filter_jit(_terms)
+
+
+def _aggregated_cost(tl: _TrainingLoop, norms, ceiling0):
+    """The aggregated training cost `w -> (J, (mean rms, smallest smooth margin))`."""
+
+    def cost_fn(w):
+        (tr, ef, ch, rms, hinge, smallest, ok), ceiling = _terms(tl, w)
+        j_i = weighted_terms(tl.weights, norms, tr, ef, ch) + tl.spec_weight * hinge
+        if tl.aggregate == "mean":
+            j = jnp.mean(j_i)
         else:
-            ceiling = margins_of(configure(pb.plant, pb.controller, pb.gains.addresses, v)[1],
-                                 pb.plant)["observer_upper_bound"]
-        return jax.vmap(per_plant, in_axes=(None, 0))(v, thetas), ceiling
+            top = jax.lax.stop_gradient(jnp.max(j_i))
+            j = top + tl.temperature * jnp.log(jnp.mean(jnp.exp((j_i - top) / tl.temperature)))
+        j = j + margin_penalty(tl.weights, norms, ceiling0, ceiling)
+        return jnp.where(jnp.all(ok), j, jnp.inf), (jnp.mean(rms), jnp.min(smallest))
 
-    (tr0, ef0, ch0, _, _, _, ok0), ceil0 = jax.jit(terms)(to_unconstrained(pb.gains.initial, lows))
+    return cost_fn
+
+
+@eqx.filter_jit
+def _training_step(tl: _TrainingLoop, norms, ceiling0, learning_rate: float, w, state):
+    return guarded_update(_aggregated_cost(tl, norms, ceiling0), optimiser(learning_rate), w, state, batched=False)
+
+
+def _training_cost(pb: _Problem):
+    """The optimiser step on the aggregated training cost (see `guarded_update`), each term
+    normalised by its mean over the training plants at the initial gains (which must give
+    a finished rollout on every one), and those normalisations."""
+    s = pb.s
+    tl = _TrainingLoop(pb.plant, pb.controller, pb.spec, pb.reference, pb.t1, pb.gains.addresses, pb.addresses,
+                       np.asarray(pb.gains.lows), np.stack([pb.draws[n] for n in pb.train_box], axis=1), pb.options,
+                       s["weights"], s["spec_weight"], s["spec_target"], s["aggregate"], s["temperature"])
+    (tr0, ef0, ch0, _, _, _, ok0), ceil0 = _initial_terms(tl, to_unconstrained(pb.gains.initial, pb.gains.lows))
     if not bool(np.all(np.asarray(ok0))):
         bad = np.nonzero(~np.asarray(ok0))[0].tolist()
         raise ValueError(f"at the initial gains the training plant(s) {bad} give a rollout that does not finish; "
                          "robust tuning needs a starting point that works on every training plant")
     norms = normalisations(np.mean(tr0), np.mean(ef0), np.mean(ch0), ceil0)
-
-    def cost_fn(w):
-        (tr, ef, ch, rms, hinge, smallest, ok), ceiling = terms(w)
-        j_i = weighted_terms(wt, norms, tr, ef, ch) + s["spec_weight"] * hinge
-        if s["aggregate"] == "mean":
-            j = jnp.mean(j_i)
-        else:
-            top = jax.lax.stop_gradient(jnp.max(j_i))
-            j = top + s["temperature"] * jnp.log(jnp.mean(jnp.exp((j_i - top) / s["temperature"])))
-        j = j + margin_penalty(wt, norms, ceil0, ceiling)
-        j = jnp.where(jnp.all(ok), j, jnp.inf)
-        return j, (jnp.mean(rms), jnp.min(smallest))
-
-    return cost_fn, norms
+    return functools.partial(_training_step, tl, jnp.asarray(norms), ceil0, s["learning_rate"]), norms
 
 
-def _descend(pb: _Problem, cost_fn, log):
+def _descend(pb: _Problem, step, log):
     """Adam on the training cost (see `iterate`): `(best_w, best_cost, stopped, history,
     wall time)`, one log line per iteration."""
     lows = pb.gains.lows
@@ -304,7 +343,7 @@ def _descend(pb: _Problem, cost_fn, log):
                 f"{'rejected' if not good else ''} ({time.perf_counter() - t_start:.0f} s)")
 
     opt = optimiser(pb.s["learning_rate"])
-    best_w, best_j, stopped = iterate(guarded_step(cost_fn, opt, batched=False),
+    best_w, best_j, stopped = iterate(step,
                                       to_unconstrained(pb.gains.initial, lows), opt, lows=lows, names=pb.gains.names,
                                       steps=pb.s["steps"], learning_rate=pb.s["learning_rate"], record=record,
                                       log=log)
