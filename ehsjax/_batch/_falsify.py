@@ -24,6 +24,7 @@ exists. A run that does not find one says only that this search did not.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import time
 from typing import NamedTuple
 
@@ -268,36 +269,40 @@ def _search_box(plant, init, box, params, spread) -> dict:
     return parameter_box(plant, spread, params)
 
 
+def _evaluate(loop: _Loop, spec, targets, lo, hi, s):
+    """`(surrogate margin, (exact target margin, result code))` of one point `s` of the box."""
+    ts = jnp.asarray(metric_grid(loop.t1, loop.options.metric_dt))
+    steady, transient_end = loop.options.windows(loop.t1)
+    p, c = configure(loop.plant, loop.controller, loop.addrs, lo + s * (hi - lo))
+    _, em, code, _ = rollout(p, c, loop.reference, loop.t1, None, ts, loop.options)
+    sm = surrogate_margins(spec, ts, em, code, steady)
+    j = jnp.min(jnp.stack([sm[k] for k in targets]))
+    exact = spec.margins(compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady,
+                                         transient_end=transient_end), code)
+    return j, (jnp.min(jnp.stack([exact[k] for k in targets])), code)
+
+
+@eqx.filter_jit
+def _projected_step(loop: _Loop, spec, targets, learning_rate: float, lo, hi, s, state, active):
+    """One projected Adam step over all starts (a module-level jitted function of the loop,
+    so that a later `falsify` of the same structure reuses its compiled program)."""
+    value_and_grad = jax.value_and_grad(lambda x: _evaluate(loop, spec, targets, lo, hi, x), has_aux=True)
+    (j, (exact, code)), g = jax.vmap(value_and_grad)(s)
+    good = jnp.isfinite(j) & jnp.all(jnp.isfinite(g), axis=1) & active & (code == 0)
+    g = jnp.where(good[:, None], g, 0.0)
+    updates, state = jax.vmap(optax.adam(learning_rate).update)(g, state, s)
+    updates = jnp.where(good[:, None], updates, 0.0)
+    s_new = jnp.clip(optax.apply_updates(s, updates), 0.0, 1.0)  # the projection onto the box
+    return s_new, state, j, exact, code
+
+
 def _descent_step(loop: _Loop, spec, targets, lo, hi, learning_rate):
     """The compiled projected Adam step over all starts, in box coordinates `s in [0, 1]^P`:
     `(s, state, active) -> (s_new, state, surrogate, exact target margin, result code)`,
     and the optimiser state's initialiser."""
-    ts = jnp.asarray(metric_grid(loop.t1, loop.options.metric_dt))
-    steady, transient_end = loop.options.windows(loop.t1)
-    lo_j, hi_j = jnp.asarray(lo), jnp.asarray(hi)
-
-    def evaluate(s):
-        p, c = configure(loop.plant, loop.controller, loop.addrs, lo_j + s * (hi_j - lo_j))
-        _, em, code, _ = rollout(p, c, loop.reference, loop.t1, None, ts, loop.options)
-        sm = surrogate_margins(spec, ts, em, code, steady)
-        j = jnp.min(jnp.stack([sm[k] for k in targets]))
-        exact = spec.margins(compute_metrics(ts, em[:, 0], em[:, 1], code, steady=steady,
-                                             transient_end=transient_end), code)
-        return j, (jnp.min(jnp.stack([exact[k] for k in targets])), code)
-
-    opt = optax.adam(learning_rate)
-
-    @eqx.filter_jit
-    def step(s, state, active):
-        (j, (exact, code)), g = jax.vmap(jax.value_and_grad(evaluate, has_aux=True))(s)
-        good = jnp.isfinite(j) & jnp.all(jnp.isfinite(g), axis=1) & active & (code == 0)
-        g = jnp.where(good[:, None], g, 0.0)
-        updates, state = jax.vmap(opt.update)(g, state, s)
-        updates = jnp.where(good[:, None], updates, 0.0)
-        s_new = jnp.clip(optax.apply_updates(s, updates), 0.0, 1.0)  # the projection onto the box
-        return s_new, state, j, exact, code
-
-    return step, jax.vmap(opt.init)
+    step = functools.partial(_projected_step, loop, spec, tuple(targets), float(learning_rate), jnp.asarray(lo),
+                             jnp.asarray(hi))
+    return step, jax.vmap(optax.adam(learning_rate).init)
 
 
 def _descend(step_and_init, s0, lo, hi, steps, label, log) -> dict:

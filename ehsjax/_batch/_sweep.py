@@ -355,15 +355,18 @@ def _sweep_meta(plan, plant, controller, options, steps, steps_run, times) -> di
     return meta
 
 
+@eqx.filter_jit
+def _margins_batch(plant, controller, spec, values):
+    def one(v):
+        p, c = configure(plant, controller, spec, v)
+        return margins_of(c, p)
+
+    return jax.vmap(one)(values)
+
+
 def _margins(plant, controller, spec, values) -> dict[str, np.ndarray]:
     """Signed margins of (72) per configuration, for controllers with an NDSO design."""
     if controller.observer_design() is None:
         return {}
-
-    @jax.jit
-    def f(v):
-        p, c = configure(plant, controller, spec, v)
-        return margins_of(c, p)
-
-    out = jax.vmap(f)(jnp.asarray(values))
+    out = _margins_batch(plant, controller, tuple(spec), jnp.asarray(values))
     return {k: np.asarray(v) for k, v in out.items()}
