@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import ClassVar
 
 import equinox as eqx
+import jax
 import jax.numpy as jnp
 from jaxtyping import Array, Float
 
@@ -302,6 +303,11 @@ class Proposed(AbstractController):
         }
 
 
+# One compiled program per order instead of its operations compiled one by one (0.3 s of a
+# fresh process's first controller).
+_observer_matrix_compiled = jax.jit(observer_matrix)
+
+
 def _check_hurwitz(c: Proposed):
     import numpy as np
 
@@ -311,8 +317,8 @@ def _check_hurwitz(c: Proposed):
     if l_coeff is None or delta is None or sigma is None:
         return
     # Structure of (25) with unit g: Hurwitz iff s^n + l1 s^(n-1) + ... + ln is.
-    A = np.asarray(observer_matrix(jnp.asarray(l_coeff), jnp.asarray(delta), jnp.asarray(sigma),
-                                   jnp.ones(len(l_coeff) - 1)))
+    A = np.asarray(_observer_matrix_compiled(jnp.asarray(l_coeff), jnp.asarray(delta), jnp.asarray(sigma),
+                                             jnp.ones(len(l_coeff) - 1)))
     eig = np.linalg.eigvals(A)
     if not np.all(eig.real < 0):
         raise ValueError(

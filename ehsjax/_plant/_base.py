@@ -331,6 +331,13 @@ def _check_plant_shapes(plant, n: int, p: int, x0) -> None:
         raise _shape_error(plant, "true_terms(t, x0, 1)", [tuple(a.shape) for a in terms], f"three of ({n},)")
 
 
+@eqx.filter_jit
+def _known_g_at(plant, pts):
+    # One compiled program per plant structure (eagerly, each operation of the vmapped
+    # known_g compiled on its own: 0.4 s of a fresh process's first check of the EHS).
+    return jax.vmap(lambda x: plant.known_g(x[0], x))(pts)
+
+
 def check_known_g_on_range(plant, x_range=None, samples: int = 33) -> None:
     """Refuse a plant whose known `g_k` is zero, negative or non-finite anywhere on its
     operating range (sampled on a grid of the output range, estimates at the box's
@@ -348,7 +355,7 @@ def check_known_g_on_range(plant, x_range=None, samples: int = 33) -> None:
         ys = np.linspace(lo[0], hi[0], samples)
         others = np.stack([lo, 0.5 * (lo + hi), hi])
         pts = np.concatenate([np.concatenate([np.full((3, 1), y), others[:, 1:]], axis=1) for y in ys])
-    g = np.asarray(jax.vmap(lambda x: plant.known_g(x[0], x))(jnp.asarray(pts)))
+    g = np.asarray(_known_g_at(plant, jnp.asarray(pts)))
     bad = ~(np.isfinite(g) & (g > 0))
     if np.any(bad):
         i, k = np.argwhere(bad)[0]
