@@ -102,6 +102,7 @@ def test_the_sweep_command_sweeps_at_the_tolerance_found_and_records_it(tmp_path
     assert found["rtol"] in (1e-6, 1e-7, 1e-8, 1e-9) and found["within"] == 1e-8 and len(found["members"]) == 4
     assert res.meta["solver"]["rtol"] == res.meta["solver"]["atol"] == found["rtol"]
     assert f"tolerance search: rtol = atol = {found['rtol']:g} keeps every checked run within 1e-08 m" in text
+    assert "the tolerance search runs first and is not in that estimate" in text
     assert all(r["pass"] for r in found["rows"] if r["rtol"] == found["rtol"])
     for tried in found["steps"]:  # every looser candidate tried had a checked run outside the bound
         if tried["rtol"] > found["rtol"]:
