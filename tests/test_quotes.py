@@ -327,15 +327,15 @@ QUOTES += [
          "fresh_process.first_call_s", lambda v: f"{v:.1f}"),
         ("docs/benchmarks.md", "(5.3 s for the first call, 1.42 s", "docs/closed_loop_cost_full_run.json",
          "fresh_process.warm_wall_s", lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| `import ehsjax` | 2.07 s |", "docs/quickstart_timing.json", "runs.0.import_s",
+        ("docs/benchmarks.md", "| `import ehsjax` | 1.97 s |", "docs/quickstart_timing.json", "runs.1.import_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| first call (tracing, compilation and one run) | 5.90 s |", "docs/quickstart_timing.json",
-         "runs.0.first_simulate_s",
+        ("docs/benchmarks.md", "| first call (tracing, compilation and one run) | 5.48 s |", "docs/quickstart_timing.json",
+         "runs.1.first_simulate_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| second call, new gain values (no recompilation) | 1.59 s |", "docs/quickstart_timing.json",
-         "runs.0.second_simulate_new_gains_s",
+        ("docs/benchmarks.md", "| second call, new gain values (no recompilation) | 1.60 s |", "docs/quickstart_timing.json",
+         "runs.1.second_simulate_new_gains_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "over t1 = 4 s\n(41 628 steps", "docs/quickstart_timing.json", "runs.0.num_steps",
+        ("docs/benchmarks.md", "over t1 = 4 s\n(41 628 steps", "docs/quickstart_timing.json", "runs.1.num_steps",
          lambda v: f"{v:,}".replace(",", " ")),
         ("docs/benchmarks.md", "(6.60 against 6.71 forward runs)", "docs/continuous_adjoint.json",
          "rows.continuous adjoint, backward Tsit5 at rtol 1e-04.over_forward_cpu", lambda v: f"{v:.2f}"),
@@ -838,9 +838,10 @@ QUOTES += [("README.md", text, TSR, key, fmt) for text, key, fmt in [
 # docs/benchmarks.md, "First calls", against docs/first_calls.json
 FCS = "docs/first_calls.json"
 _FN, _FB = "calls.installed.", "calls./tmp/wt_parent."
-_FROWS = [("| `simulate`, 4 s | 5.77 | 6.45 | 1.12 | 1.60 | 1.60 |", "simulate"),
-          ("| `sweep`, 8 x 1 s | 8.66 | 10.44 | 1.21 | 0.62 | 0.62 |", "sweep"),
-          ("| `tune`, 3 steps, 1 s | 24.27 | 27.91 | 1.15 | 5.99 | 26.38 |", "tune")]
+_FROWS = [("| `simulate`, 4 s | 5.54 | 6.12 | 1.10 | 1.61 | 1.61 |", "simulate"),
+          ("| `sweep`, 8 x 1 s | 8.42 | 10.94 | 1.30 | 0.41 | 0.62 |", "sweep"),
+          ("| `tune`, 3 steps, 1 s | 24.42 | 27.22 | 1.11 | 5.91 | 25.97 |", "tune"),
+          ("| `tune_robust`, 2 steps, 4 plants, 0.5 s | 10.16 | 11.53 | 1.14 | 1.14 | 10.86 |", "tune_robust")]
 QUOTES += [
     ("docs/benchmarks.md", row, FCS, f"{prefix}{kind}.{m}", lambda v: f"{v:.2f}")
     for row, kind in _FROWS for prefix in (_FN, _FB) for m in ("first_call_s", "second_call_s")
@@ -848,13 +849,13 @@ QUOTES += [
     ("docs/benchmarks.md", row, FCS, f"first_call_ratio_compared_over_installed.{kind}", lambda v: f"{v:.2f}")
     for row, kind in _FROWS
 ] + [
-    ("docs/benchmarks.md", "[`first_calls.json`](first_calls.json) (load average 1.2 at", FCS,
+    ("docs/benchmarks.md", "[`first_calls.json`](first_calls.json) (load average 1.3 at", FCS,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "this first call 1.12x faster", FCS, "first_call_ratio_compared_over_installed.simulate",
+    ("docs/benchmarks.md", "this first call 1.10x faster", FCS, "first_call_ratio_compared_over_installed.simulate",
      lambda v: f"{v:.2f}"),
-    ("docs/sweeps-and-tuning.md", "took 24.3 s the first time and 6.0 s the second", FCS,
+    ("docs/sweeps-and-tuning.md", "took 24.4 s the first time and 5.9 s the second", FCS,
      _FN + "tune.first_call_s", lambda v: f"{v:.1f}"),
-    ("docs/sweeps-and-tuning.md", "took 24.3 s the first time and 6.0 s the second", FCS,
+    ("docs/sweeps-and-tuning.md", "took 24.4 s the first time and 5.9 s the second", FCS,
      _FN + "tune.second_call_s", lambda v: f"{v:.1f}"),
 ]
 
