@@ -53,10 +53,11 @@ def make_loop(name: str):
     return plant, ej.make_controller(controller, plant), ej.paper_reference()
 
 
-def _git_head() -> str | None:
+def git_head(folder=None) -> str | None:
+    """The commit checked out in `folder` (default: this repository), or None."""
     try:
         return subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10,
-                              cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip() or None
+                              cwd=folder or os.path.dirname(os.path.abspath(__file__))).stdout.strip() or None
     except (OSError, subprocess.SubprocessError):
         return None
 
@@ -86,7 +87,7 @@ def machine_record() -> dict:
                      "diffrax": diffrax.__version__,
                      "equinox": equinox.__version__, "optax": optax.__version__, "numpy": np.__version__,
                      "scipy": scipy.__version__},
-        "git_head": _git_head(),
+        "git_head": git_head(),
         "note": "the working tree may hold uncommitted changes",
     }
 

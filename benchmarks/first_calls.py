@@ -30,7 +30,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from _common import check_json_path, emit, log, machine_record
+from _common import check_json_path, emit, git_head, log, machine_record
 
 CHILD = r"""
 import json, sys, time
@@ -62,11 +62,6 @@ print(json.dumps({"import_s": t_import, "first_call_s": t_first, "second_call_s"
 """
 
 KINDS = ("simulate", "sweep", "tune", "tune_robust")
-
-
-def _git_head(folder: Path) -> str | None:
-    out = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True, cwd=folder)
-    return out.stdout.strip() or None
 
 
 def _child(kind: str, source: Path | None) -> dict:
@@ -111,8 +106,8 @@ def main() -> None:
     doc = {
         "what": " ".join(__doc__.split("\n\n")[0].split()),
         "machine": machine_record(),
-        "versions": {v: {"folder": str(s) if s else "the installed ehsjax",
-                         "git_head": _git_head(s) if s else machine_record()["git_head"]} for v, s in versions.items()},
+        "versions": {v: {"folder": str(s) if s else "the installed ehsjax", "git_head": git_head(s)}
+                     for v, s in versions.items()},
         "reported": "the fastest process of each call and version (the least disturbed by other jobs)",
         "calls": {v: {k: _summary(rows) for k, rows in per.items()} for v, per in runs.items()},
     }

@@ -11,9 +11,14 @@ import pytest
 import ehsjax as ej
 from ehsjax._app._cli import main
 from ehsjax._batch import _robust_tune
-from ehsjax._batch._tuning_setup import guarded_step, iterate, lower_bound, optimiser, tuned_gains
+from ehsjax._batch._tuning_setup import guarded_update, iterate, lower_bound, optimiser, tuned_gains
 
 SPEC = ej.Spec(e_max=4e-3, u_max=150.0)
+
+
+def _step(cost_fn, opt, *, batched):
+    """The jitted `step(w, state)` that `tune` and `tune_robust` build from `guarded_update`."""
+    return eqx.filter_jit(lambda w, state: guarded_update(cost_fn, opt, w, state, batched=batched))
 
 
 def _cliff(w):
@@ -27,7 +32,7 @@ def test_a_rejected_step_backs_off_halfway_to_the_best_point(batched):
     opt = optimiser(0.3)
     w0 = jnp.zeros((2, 1)) if batched else jnp.zeros(1)
     seen = []
-    best_w, best_j, stopped = iterate(guarded_step(_cliff, opt, batched=batched), w0, opt, lows=np.zeros(1),
+    best_w, best_j, stopped = iterate(_step(_cliff, opt, batched=batched), w0, opt, lows=np.zeros(1),
                                       names=["g"], steps=3, learning_rate=0.3,
                                       record=lambda it, w, j, aux, good, gf: seen.append((np.ravel(w)[0], good)))
     w = [s[0] for s in seen]
@@ -41,7 +46,7 @@ def test_a_rejected_step_backs_off_halfway_to_the_best_point(batched):
 def test_an_update_to_non_finite_gains_stops_the_run():
     opt = optimiser(1e6)  # exp(w) overflows after the first step
     lines = []
-    best_w, best_j, stopped = iterate(guarded_step(lambda w: (-jnp.sum(w), ()), opt, batched=False), jnp.zeros(1),
+    best_w, best_j, stopped = iterate(_step(lambda w: (-jnp.sum(w), ()), opt, batched=False), jnp.zeros(1),
                                       opt, lows=np.zeros(1), names=["g"], steps=5, learning_rate=1e6,
                                       record=lambda *a: lines.append("iteration"), log=lines.append)
     assert stopped.startswith("stopped at iteration 1 of 5") and "g = inf" in stopped

@@ -26,13 +26,14 @@ from .._plant._base import plant_reference
 from ._params import configure, resolve, validate_values
 
 DEFAULT_RTOLS = (1e-6, 1e-7, 1e-8, 1e-9)
+DEFAULT_MEMBERS = 4
 # Where REFERENCE_SOLVER does not finish (it is unscaled; the order-4 valve plant needs
 # more than its 4e6-step budget over 2 s), Dopri8 at 1e-12 on the scaled states.
 TIGHT_SCALED = Solver("dopri8", dt=1e-8, rtol=1e-12, atol=1e-12, max_steps=2_000_000, stall_rate=None)
 
 
 def tolerance_search(plant, controller, reference=None, t1: float = 1.0, *, params: dict | None = None,
-                     members: int = 4, seed: int = 0, within: float = 1e-8, rtols=DEFAULT_RTOLS,
+                     members: int = DEFAULT_MEMBERS, seed: int = 0, within: float = 1e-8, rtols=DEFAULT_RTOLS,
                      options: Options = DEFAULT_OPTIONS) -> dict:
     """The loosest `rtol` (with `atol = rtol`) of `options.solver`'s adaptive method that
     keeps the error signal of every checked member within `within` (in the output's

@@ -144,16 +144,6 @@ def guarded_update(cost_fn, opt, w, state, *, batched: bool):
     return optax.apply_updates(w, updates), state, j, aux, good, grad_finite
 
 
-def guarded_step(cost_fn, opt, *, batched: bool):
-    """`guarded_update` of `cost_fn` as a jitted `step(w, state)`."""
-
-    @eqx.filter_jit
-    def step(w, state):
-        return guarded_update(cost_fn, opt, w, state, batched=batched)
-
-    return step
-
-
 def stop_reason(w, lows, names, it: int, steps: int, learning_rate: float) -> str | None:
     """Why the run stops before iteration `it`, or None: the update of iteration `it - 1`
     sent a gain to inf/NaN or onto its bound (`exp(w)` underflows to 0), a learning rate
@@ -170,7 +160,7 @@ def stop_reason(w, lows, names, it: int, steps: int, learning_rate: float) -> st
 
 
 def iterate(step, w0, opt, *, lows, names, steps: int, learning_rate: float, record, log=None):
-    """Run `step` (a `guarded_step`) from `w0` for `steps + 1` evaluations.
+    """Run `step` (a jitted `guarded_update`, `step(w, state)`) from `w0` for `steps + 1` evaluations.
 
     After each step `record(it, w_prev, cost, aux, good, gradient_finite)` is called
     (numpy values, at the point `w_prev` just evaluated). A start whose step was rejected

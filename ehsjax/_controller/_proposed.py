@@ -303,8 +303,8 @@ class Proposed(AbstractController):
         }
 
 
-# One compiled program per order instead of its operations compiled one by one (0.3 s of a
-# fresh process's first controller).
+# One compiled program per order instead of its operations compiled one by one on their
+# first use.
 _observer_matrix_compiled = jax.jit(observer_matrix)
 
 

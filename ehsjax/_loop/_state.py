@@ -41,9 +41,8 @@ def traced_once(fn):
     """`fn` (a loop's vector field or output, `(t, z, args)`) as a jitted function, so that
     the many traces of one `diffeqsolve` (diffrax traces the field for the solver's
     stages, the initial step, the dense output and the adjoint's structure) trace it once
-    per argument structure and reuse that: measured, a fresh `simulate` of 4 s compiles
-    about 0.5 s sooner, a first `sweep` or `tune` 20 % sooner. XLA inlines the call, so
-    the compiled loop is the same."""
+    per argument structure and reuse that (first calls measured in docs/benchmarks.md,
+    "First calls"). XLA inlines the call, so the compiled loop is the same."""
     return eqx.filter_jit(fn)
 
 

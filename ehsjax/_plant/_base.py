@@ -334,7 +334,7 @@ def _check_plant_shapes(plant, n: int, p: int, x0) -> None:
 @eqx.filter_jit
 def _known_g_at(plant, pts):
     # One compiled program per plant structure (eagerly, each operation of the vmapped
-    # known_g compiled on its own: 0.4 s of a fresh process's first check of the EHS).
+    # known_g would be compiled on its own on its first use).
     return jax.vmap(lambda x: plant.known_g(x[0], x))(pts)
 
 

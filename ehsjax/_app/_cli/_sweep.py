@@ -12,7 +12,7 @@ import numpy as np
 
 from ..._batch._params import MAX_CONFIGS, grid, parse_range, random_samples, resolve, validate_values
 from ..._batch._sweep import sweep
-from ..._batch._tolerance import DEFAULT_RTOLS, tolerance_search
+from ..._batch._tolerance import DEFAULT_MEMBERS, DEFAULT_RTOLS, tolerance_search
 from ..._core._metrics import METRIC_NAMES, metric_unit
 from ..._core._results import RESULT_CODES
 from ..._plant._base import plant_units
@@ -242,8 +242,8 @@ def _execute(req: SweepRequest) -> int:
     print_run_time("sweep", req.run_time)
     if req.within is not None:
         print(f"ehsjax sweep: the tolerance search runs first and is not in that estimate: it simulates the loop as "
-              f"given and up to 4 of the configurations against a tight reference, at up to {len(DEFAULT_RTOLS)} "
-              "tolerances (one compilation each)")
+              f"given and up to {DEFAULT_MEMBERS} of the configurations against a tight reference, at up to "
+              f"{len(DEFAULT_RTOLS)} tolerances (one compilation each)")
     start_checkpoint(req.checkpoint, req.resume)
     params = req.grid.values()
     options, found = c.options, None
