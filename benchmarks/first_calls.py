@@ -7,8 +7,12 @@ builds `proposed-revised` on preset `paper` and times:
 - `simulate`: the README quickstart, t1 = 4 s; then again with kappa1 = 510;
 - `sweep`: 8 configurations of kappa1 in [400, 600], t1 = 1 s; then kappa1 in [450, 650];
 - `tune`: 3 steps over t1 = 1 s (7 gains, one start, reverse mode); then 3 steps from kappa1 = 510
-  (`tune` builds its programs per call, so its second call compiles them again);
+  (its second call reuses the programs the first compiled);
 - `tune_robust`: PID, Kp, 4 training plants, 2 steps over t1 = 0.5 s, no certificate; then from Kp x 1.1.
+
+`--cache` runs every call twice per round with JAX's persistent compilation cache in a new,
+empty folder (`JAX_COMPILATION_CACHE_DIR`): the first process compiles and writes the
+cache ("cold"), the second reads it ("warm"). Without it, no process uses the cache.
 
 `--compare DIR` also times ehsjax imported from another checkout (e.g. a `git worktree`
 of an earlier commit), each call with the two versions in turn in every round, so that
@@ -64,8 +68,10 @@ print(json.dumps({"import_s": t_import, "first_call_s": t_first, "second_call_s"
 KINDS = ("simulate", "sweep", "tune", "tune_robust")
 
 
-def _child(kind: str, source: Path | None) -> dict:
-    env = dict(os.environ)
+def _child(kind: str, source: Path | None, cache: str | None = None) -> dict:
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    if cache is not None:
+        env["JAX_COMPILATION_CACHE_DIR"] = cache
     if source is not None:
         env["PYTHONPATH"] = str(source) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     load = os.getloadavg()[0]
@@ -83,10 +89,15 @@ def _summary(rows: list[dict]) -> dict:
             "median_first_call_s": float(np.median([x["first_call_s"] for x in rows])), "runs": rows}
 
 
+def _key(version: str, mode: str | None) -> str:
+    return version if mode is None else f"{version} ({mode} cache)"
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=2, help="rounds; each runs every call once, in a new process")
     ap.add_argument("--compare", default=None, help="also time ehsjax imported from this checkout")
+    ap.add_argument("--cache", action="store_true", help="each call cold and warm with JAX's persistent cache")
     ap.add_argument("--json", default=None)
     a = ap.parse_args()
     check_json_path(a.json)
@@ -96,13 +107,17 @@ def main() -> None:
     if other is not None and not (other / "ehsjax" / "__init__.py").is_file():
         raise SystemExit(f"--compare: no ehsjax package in {str(other)!r}")
     versions = {"installed": None} | ({str(other): other} if other else {})
-    runs = {v: {k: [] for k in KINDS} for v in versions}
+    modes = ("cold", "warm") if a.cache else (None,)
+    runs = {_key(v, m): {k: [] for k in KINDS} for v in versions for m in modes}
     for r in range(a.repeat):
         for k in KINDS:
             for v, source in versions.items():
-                row = _child(k, source)
-                runs[v][k].append(row)
-                log(f"round {r}: {k} ({v}): first {row['first_call_s']:.2f} s, second {row['second_call_s']:.2f} s")
+                with tempfile.TemporaryDirectory() as cache:
+                    for m in modes:
+                        row = _child(k, source, cache if a.cache else None)
+                        runs[_key(v, m)][k].append(row)
+                        log(f"round {r}: {k} ({_key(v, m)}): first {row['first_call_s']:.2f} s, "
+                            f"second {row['second_call_s']:.2f} s")
     doc = {
         "what": " ".join(__doc__.split("\n\n")[0].split()),
         "machine": machine_record(),
@@ -111,7 +126,13 @@ def main() -> None:
         "reported": "the fastest process of each call and version (the least disturbed by other jobs)",
         "calls": {v: {k: _summary(rows) for k, rows in per.items()} for v, per in runs.items()},
     }
-    if other is not None:
+    if a.cache:
+        doc["cache"] = ("JAX's persistent compilation cache: per round, call and version a new empty folder; "
+                        "'cold' compiled and wrote it, 'warm' was the next process and read it")
+        doc["warm_over_cold_first_call"] = {
+            v: {k: doc["calls"][_key(v, "warm")][k]["first_call_s"] / doc["calls"][_key(v, "cold")][k]["first_call_s"]
+                for k in KINDS} for v in versions}
+    if other is not None and not a.cache:
         doc["first_call_ratio_compared_over_installed"] = {
             k: doc["calls"][str(other)][k]["first_call_s"] / doc["calls"]["installed"][k]["first_call_s"]
             for k in KINDS}

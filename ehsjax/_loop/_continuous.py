@@ -19,7 +19,7 @@ from .._core._result import Result
 from .._core._results import DIVERGED, RESULT_CODES, SUCCESS, result_code
 from .._plant._base import plant_reference, plant_units
 from ._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
-from ._state import Packing, check_loop, initial, packing, traced_once
+from ._state import Packing, check_loop, checks_without_callbacks, initial, packing, traced_once
 
 
 @dataclasses.dataclass
@@ -152,21 +152,22 @@ def solve_loop(plant, controller, reference, t1, subs, options: Options, adjoint
     field, error_and_u, state = scaled_terms(pack)
     p = int(np.size(plant.initial_state()))
     dsolver, ctrl = solver.build(controller_stiffness(field, z0, args, p) if solver.caps_step else None)
-    sol = diffrax.diffeqsolve(
-        diffrax.ODETerm(field),
-        dsolver,
-        t0=0.0,
-        t1=t1,
-        dt0=solver.dt,
-        y0=z0,
-        args=args,
-        saveat=diffrax.SaveAt(subs=subs(error_and_u, state)),
-        stepsize_controller=ctrl,
-        event=_divergence_event(bounds, p) if bounds.enabled else None,
-        max_steps=solver.steps_budget(float(t1)) if max_steps is None else max_steps,
-        throw=False,
-        adjoint=adjoint if adjoint is not None else diffrax.RecursiveCheckpointAdjoint(),
-    )
+    with checks_without_callbacks():  # so that JAX's persistent cache can keep the program
+        sol = diffrax.diffeqsolve(
+            diffrax.ODETerm(field),
+            dsolver,
+            t0=0.0,
+            t1=t1,
+            dt0=solver.dt,
+            y0=z0,
+            args=args,
+            saveat=diffrax.SaveAt(subs=subs(error_and_u, state)),
+            stepsize_controller=ctrl,
+            event=_divergence_event(bounds, p) if bounds.enabled else None,
+            max_steps=solver.steps_budget(float(t1)) if max_steps is None else max_steps,
+            throw=False,
+            adjoint=adjoint if adjoint is not None else diffrax.RecursiveCheckpointAdjoint(),
+        )
     return sol, pack
 
 

@@ -90,7 +90,7 @@ from .._core._results import result_code, tree_finite
 from .._core._validate import check_integer, check_real
 from .._plant._base import plant_reference, plant_units
 from ._options import DEFAULT_OPTIONS, Options, Solver, check_horizon
-from ._state import check_loop, packing, traced_once
+from ._state import check_loop, checks_without_callbacks, packing, traced_once
 
 MAX_SAMPLES = 10_000_000
 
@@ -373,12 +373,14 @@ def _solve_interval(loop: _Loop, xp, cs, u_safe, x_meas, t0, tb, ta, dt_guess):
         dt0 = jnp.clip(dt_guess, 1e-12, jnp.maximum(tb - ta, 1e-12))
     y0 = loop.scale(xp) if loop.is_digital else loop.scale((xp, cs))
     ts_save = t0 + (tb - t0) * loop.frac
-    return diffrax.diffeqsolve(
-        diffrax.ODETerm(loop.zfield), loop.dsolver, t0=t0, t1=tb, dt0=dt0, y0=y0,
-        args=(loop.plant, loop.controller, loop.reference, u_safe, x_meas, loop.S),
-        saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=_error_at(loop.p)), diffrax.SubSaveAt(t1=True)]),
-        stepsize_controller=loop.step_ctrl, max_steps=loop.max_steps, throw=False, event=loop.event,
-    )
+    with checks_without_callbacks():  # so that JAX's persistent cache can keep the program
+        return diffrax.diffeqsolve(
+            diffrax.ODETerm(loop.zfield), loop.dsolver, t0=t0, t1=tb, dt0=dt0, y0=y0,
+            args=(loop.plant, loop.controller, loop.reference, u_safe, x_meas, loop.S),
+            saveat=diffrax.SaveAt(subs=[diffrax.SubSaveAt(ts=ts_save, fn=_error_at(loop.p)),
+                                        diffrax.SubSaveAt(t1=True)]),
+            stepsize_controller=loop.step_ctrl, max_steps=loop.max_steps, throw=False, event=loop.event,
+        )
 
 
 def _sample(loop: _Loop, carry, inp):

@@ -10,9 +10,13 @@ also makes each solver step cheaper (measured in `benchmarks/step_cost.py`).
 
 from __future__ import annotations
 
+import contextlib
+import os
+import threading
 from typing import NamedTuple
 
 import equinox as eqx
+import equinox._errors as _eqx_errors
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -44,6 +48,39 @@ def traced_once(fn):
     per argument structure and reuse that (first calls measured in docs/benchmarks.md,
     "First calls"). XLA inlines the call, so the compiled loop is the same."""
     return eqx.filter_jit(fn)
+
+
+_NAN_CHECKS = {"depth": 0, "saved": None, "lock": threading.Lock()}
+
+
+@contextlib.contextmanager
+def checks_without_callbacks():
+    """While a loop's `diffrax.diffeqsolve` is traced: equinox's runtime checks inside it
+    resolve to NaN instead of raising through a host callback.
+
+    diffrax checks the `SaveAt` times that way whenever they are traced, and JAX's
+    persistent compilation cache (`JAX_COMPILATION_CACHE_DIR`) stores no program that
+    has a host callback. The loops' time grids are increasing and inside `[0, t1]` by
+    construction, and a run whose values turn NaN is reported as failed (code 1), so no
+    failure goes unseen. Kept as it is where the user set `EQX_ON_ERROR` (e.g.
+    `breakpoint`), or where equinox has no such setting. Re-entrant and thread-safe (the
+    loops are traced from several threads by `ehsjax reproduce`)."""
+    st = _NAN_CHECKS
+    active = "EQX_ON_ERROR" not in os.environ and getattr(_eqx_errors, "EQX_ON_ERROR", None) in ("raise", "nan")
+    if active:
+        with st["lock"]:
+            if st["depth"] == 0:
+                st["saved"] = _eqx_errors.EQX_ON_ERROR
+                _eqx_errors.EQX_ON_ERROR = "nan"
+            st["depth"] += 1
+    try:
+        yield
+    finally:
+        if active:
+            with st["lock"]:
+                st["depth"] -= 1
+                if st["depth"] == 0:
+                    _eqx_errors.EQX_ON_ERROR = st["saved"]
 
 
 def initial(plant, controller, reference):
