@@ -860,6 +860,36 @@ QUOTES += [
 ]
 
 
+# docs/benchmarks.md, "Compiled programs kept between processes", against docs/first_calls_cache.json
+FCC = "docs/first_calls_cache.json"
+_CN, _CB = "calls.installed ({} cache).", "calls./tmp/before ({} cache)."
+_CROWS = [("| `simulate`, 4 s | 6.53 | 4.23 | 0.65 | 7.15 | 7.20 |", "simulate"),
+          ("| `sweep`, 8 x 1 s | 9.78 | 7.25 | 0.74 | 10.04 | 10.76 |", "sweep"),
+          ("| `tune`, 3 steps, 1 s | 28.46 | 17.59 | 0.62 | 30.97 | 31.64 |", "tune"),
+          ("| `tune_robust`, 2 steps, 4 plants, 0.5 s | 12.05 | 8.13 | 0.67 | 12.40 | 14.08 |", "tune_robust")]
+QUOTES += [
+    ("docs/benchmarks.md", row, FCC, f"{prefix.format(mode)}{kind}.first_call_s", lambda v: f"{v:.2f}")
+    for row, kind in _CROWS for prefix in (_CN, _CB) for mode in ("cold", "warm")
+] + [
+    ("docs/benchmarks.md", row, FCC, f"warm_over_cold_first_call.installed.{kind}", lambda v: f"{v:.2f}")
+    for row, kind in _CROWS
+] + [
+    ("docs/benchmarks.md", "[`first_calls_cache.json`](first_calls_cache.json) (load average 1.4 at", FCC,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("README.md", "first call took 4.2 s instead of 6.5 s", FCC, _CN.format("warm") + "simulate.first_call_s",
+     lambda v: f"{v:.1f}"),
+    ("README.md", "first call took 4.2 s instead of 6.5 s", FCC, _CN.format("cold") + "simulate.first_call_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/index.md", "took 4.2 s instead of 6.5 s", FCC, _CN.format("warm") + "simulate.first_call_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/index.md", "took 4.2 s instead of 6.5 s", FCC, _CN.format("cold") + "simulate.first_call_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/sweeps-and-tuning.md", "took 17.6 s instead of 28.5 s", FCC, _CN.format("warm") + "tune.first_call_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/sweeps-and-tuning.md", "took 17.6 s instead of 28.5 s", FCC, _CN.format("cold") + "tune.first_call_s",
+     lambda v: f"{v:.1f}"),
+]
+
 def _value(kept: str, key: str):
     path = ROOT / kept
     if key.startswith("output:"):  # a regex over a notebook's stored cell outputs
