@@ -81,3 +81,18 @@ def test_a_run_traced_without_callbacks_still_flags_a_failure(name):
                                                                             atol=1e-9, max_steps=20)))
     assert sim.result == 2 and not sim.metrics["success"]
     assert np.isinf(sim.metrics["rms_error_steady"]) or not np.isfinite(sim.metrics["rms_error_steady"])
+
+
+def test_a_saved_error_or_input_that_is_not_finite_fails_the_run():
+    import diffrax
+    import jax.numpy as jnp
+
+    from ehsjax._loop._continuous import loop_code
+
+    class Sol:
+        result = diffrax.RESULTS.successful
+
+    em = jnp.zeros((5, 2))
+    assert int(loop_code(Sol(), em, ej.Options())) == 0
+    assert int(loop_code(Sol(), em.at[3, 0].set(jnp.nan), ej.Options())) == 1
+    assert int(loop_code(Sol(), em.at[2, 1].set(jnp.inf), ej.Options())) == 1

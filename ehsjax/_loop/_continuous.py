@@ -172,9 +172,10 @@ def solve_loop(plant, controller, reference, t1, subs, options: Options, adjoint
 
 
 def loop_code(sol, em, options: Options):
-    """The result code of a loop's solve: the solver's, or `DIVERGED` where a saved `u`
-    passes the bounds' `|u|` limit."""
+    """The result code of a loop's solve: the solver's, or `DIVERGED` where a saved `(e, u)`
+    is not finite or a saved `u` passes the bounds' `|u|` limit."""
     code = result_code(sol.result)
+    code = jnp.where((code == SUCCESS) & ~jnp.all(jnp.isfinite(em)), DIVERGED, code)
     if options.bounds.enabled:
         too_large = jnp.any(jnp.abs(em[:, 1]) > options.bounds.u_bound)
         code = jnp.where((code == SUCCESS) & too_large, DIVERGED, code)
