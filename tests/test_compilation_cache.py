@@ -1,5 +1,6 @@
 """The loops' programs have no host callbacks, so that JAX's persistent compilation cache
-keeps them between processes, and a process that reads them gets the same answers."""
+keeps them between processes, and a process that reads them gets the same answers; one
+loop program traces the vector field once."""
 
 from __future__ import annotations
 
@@ -96,3 +97,33 @@ def test_a_saved_error_or_input_that_is_not_finite_fails_the_run():
     assert int(loop_code(Sol(), em, ej.Options())) == 0
     assert int(loop_code(Sol(), em.at[3, 0].set(jnp.nan), ej.Options())) == 1
     assert int(loop_code(Sol(), em.at[2, 1].set(jnp.inf), ej.Options())) == 1
+
+
+def test_one_loop_program_traces_the_vector_field_and_the_output_once(monkeypatch):
+    import equinox as eqx
+    import jax.numpy as jnp
+
+    from ehsjax._loop import _continuous as C
+
+    calls = {"field": 0, "output": 0}
+    field, output = C.vector_field, C._error_and_u
+
+    def counted_field(*a):
+        calls["field"] += 1
+        return field(*a)
+
+    def counted_output(*a):
+        calls["output"] += 1
+        return output(*a)
+
+    monkeypatch.setattr(C, "vector_field", counted_field)
+    monkeypatch.setattr(C, "_error_and_u", counted_output)
+    eqx.clear_caches()
+    plant = ej.ehs_preset("paper")
+    c = ej.make_controller("proposed-revised", plant)
+    o = C.DEFAULT_OPTIONS
+    ts = jnp.asarray(C.metric_grid(0.1, o.metric_dt))
+    C._simulate_jit.lower(plant, c, plant.default_reference(), 0.1, ts, ts, o)
+    eqx.clear_caches()
+    # the stages, the step cap's Jacobian, the dense output and the adjoint's structure share one trace
+    assert calls == {"field": 1, "output": 1}, calls

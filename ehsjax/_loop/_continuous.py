@@ -107,7 +107,10 @@ def controller_stiffness(field, z0, args, p: int):
     eye = jnp.eye(n, dtype=z0.dtype)[p:]
 
     def rate(z0, args):
-        cols = jax.vmap(lambda v: jax.jvp(lambda z: field(0.0, z, args), (z0,), (v,))[1])(eye)
+        # t as the solver passes it (a float64 array, not a weakly typed Python float), so
+        # that the field's trace is the solver's and not traced a second time.
+        t0 = jnp.zeros((), z0.dtype)
+        cols = jax.vmap(lambda v: jax.jvp(lambda z: field(t0, z, args), (z0,), (v,))[1])(eye)
         diag = jnp.abs(jnp.diagonal(cols[:, p:]))
         return jnp.max(jnp.where(jnp.isfinite(diag), diag, 0.0))
 
