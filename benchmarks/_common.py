@@ -118,28 +118,31 @@ def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
     return res
 
 
-def timed_child(cmd: list[str]) -> dict:
-    """Run `cmd` as a fresh process (stdout discarded): its wall time from here, its CPU
-    time and the peak resident memory of the largest child so far (`resource`), and the
-    1-minute load average at the start."""
+def timed_child(cmd: list[str], env: dict | None = None) -> dict:
+    """Run `cmd` as a fresh process (stdout discarded; `env` its environment, default
+    this one's): its wall time from here, its CPU time and the peak resident memory of
+    the largest child so far (`resource`), and the 1-minute load average at the start."""
     import resource
 
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     load = os.getloadavg()[0]
     t = time.perf_counter()
-    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL, env=env)
     wall = time.perf_counter() - t
     after = resource.getrusage(resource.RUSAGE_CHILDREN)
     return {"wall_s": wall, "cpu_s": (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime),
             "peak_rss_gib_of_the_largest_child_so_far": after.ru_maxrss / 2**20, "load_average_1_min_at_start": load}
 
 
-def fresh_process_arguments(doc: str, repeat: int, what: str):
-    """The `--repeat` and `--json` arguments of a fresh-process timing script, checked."""
+def fresh_process_arguments(doc: str, repeat: int, what: str, cache: bool = False):
+    """The `--repeat` and `--json` arguments of a fresh-process timing script, checked
+    (and `--cache` where `cache`)."""
     import argparse
 
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=repeat, help=f"rounds (each runs both {what}, in turn)")
+    if cache:
+        ap.add_argument("--cache", action="store_true", help="each setting cold and warm with JAX's persistent cache")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
     check_json_path(args.json)

@@ -8,11 +8,18 @@ of the child; the cost history and the tuned gains from each output file, compar
 between the two gradients.
 
     python benchmarks/tune_timing.py --repeat 1 --json docs/tune_timing.json
+
+`--cache` runs each gradient twice per round with JAX's persistent compilation cache in a
+new, empty folder (`JAX_COMPILATION_CACHE_DIR`): the first process compiles and writes it
+("cold cache"), the next reads it ("warm cache"). Without it, no process uses the cache.
+
+    python benchmarks/tune_timing.py --repeat 1 --cache --json docs/tune_timing_cache.json
 """
 
 from __future__ import annotations
 
 import json
+import os
 import sys
 from pathlib import Path
 
@@ -24,17 +31,33 @@ SETTINGS = {"reverse mode (the default)": [], "continuous adjoint (--gradient ad
 
 
 def _one(extra: list[str], out: Path) -> dict:
-    row = timed_child([sys.executable, "-m", "ehsjax", *COMMAND, "--out", str(out), *extra])
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    if extra and extra[0].startswith("cache:"):  # a --cache setting: its round's folder for this gradient
+        mode, extra = extra[0].split(":")[1], extra[1:]
+        folder = out.parent / f"cache_{out.name.split('_')[0]}_{'adjoint' if extra else 'reverse'}"
+        if (mode == "cold") == folder.exists():
+            raise SystemExit(f"{folder}: a cold run needs a new folder, a warm one its cold run's")
+        folder.mkdir(exist_ok=True)
+        env["JAX_COMPILATION_CACHE_DIR"] = str(folder)
+    row = timed_child([sys.executable, "-m", "ehsjax", *COMMAND, "--out", str(out), *extra], env)
     doc = json.loads(out.read_text())
     return {**row, "cost_history": [float(np.min(c)) for c in doc["history"]["cost"]], "gains": doc["gains"],
             "gradient": doc["meta"]["gradient"], "tune_wall_time_s": doc["meta"]["wall_time_s"]}
 
 
 def main():
-    args = fresh_process_arguments(__doc__, 1, "gradients")
+    args = fresh_process_arguments(__doc__, 1, "gradients", cache=True)
+    settings = SETTINGS
+    if args.cache:
+        settings = {f"{k}, {m} cache": [f"cache:{m}", *v] for k, v in SETTINGS.items() for m in ("cold", "warm")}
     doc = {"machine": machine_record(), "command": "ehsjax " + " ".join(COMMAND) + " --out FILE",
-           "settings": fresh_process_rounds(SETTINGS, _one, args.repeat, ".json")}
-    rev, adj = (doc["settings"][k] for k in SETTINGS)
+           "settings": fresh_process_rounds(settings, _one, args.repeat, ".json")}
+    if args.cache:
+        doc["cache"] = ("JAX's persistent compilation cache: per round and gradient a new empty folder; 'cold' "
+                        "compiled and wrote it, 'warm' was the next process and read it")
+        doc["warm_over_cold_wall"] = {k: doc["settings"][f"{k}, warm cache"]["median_wall_s"]
+                                      / doc["settings"][f"{k}, cold cache"]["median_wall_s"] for k in SETTINGS}
+    rev, adj = (doc["settings"][next(s for s in settings if s.startswith(k))] for k in SETTINGS)
     doc["reverse_over_adjoint_wall"] = rev["median_wall_s"] / adj["median_wall_s"]
     h_r, h_a = np.array(rev["runs"][0]["cost_history"]), np.array(adj["runs"][0]["cost_history"])
     doc["largest_relative_difference_of_the_cost_histories"] = float(np.max(np.abs(h_a - h_r) / np.abs(h_r)))

@@ -890,6 +890,27 @@ QUOTES += [
      lambda v: f"{v:.1f}"),
 ]
 
+# docs/benchmarks.md, `ehsjax tune` with the cache, against docs/tune_timing_cache.json
+TTC = "docs/tune_timing_cache.json"
+_TREV, _TADJ = "settings.reverse mode (the default), {} cache.", "settings.continuous adjoint (--gradient adjoint), {} cache."
+QUOTES += [
+    ("docs/benchmarks.md", row, TTC, prefix.format(mode) + f"median_{what}_s", lambda v: f"{v:.1f}")
+    for row, prefix in [("| reverse mode (the default) | 103.8 | 91.5 | 0.88 | 122.8 | 112.0 |", _TREV),
+                        ("| continuous adjoint (`--gradient adjoint`) | 41.6 | 39.4 | 0.95 | 61.4 | 59.2 |", _TADJ)]
+    for mode in ("cold", "warm") for what in ("wall", "cpu")
+] + [
+    ("docs/benchmarks.md", "| reverse mode (the default) | 103.8 | 91.5 | 0.88 |", TTC,
+     "warm_over_cold_wall.reverse mode (the default)", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "| continuous adjoint (`--gradient adjoint`) | 41.6 | 39.4 | 0.95 |", TTC,
+     "warm_over_cold_wall.continuous adjoint (--gradient adjoint)", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "docs/tune_timing_cache.json`, load average 0.9 at", TTC,
+     "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "there, 97.7 and 109.9 s cold here", TTC, _TREV.format("cold") + "runs.0.wall_s",
+     lambda v: f"{v:.1f}"),
+    ("docs/benchmarks.md", "there, 97.7 and 109.9 s cold here", TTC, _TREV.format("cold") + "runs.1.wall_s",
+     lambda v: f"{v:.1f}"),
+]
+
 def _value(kept: str, key: str):
     path = ROOT / kept
     if key.startswith("output:"):  # a regex over a notebook's stored cell outputs
