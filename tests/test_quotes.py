@@ -842,13 +842,17 @@ _FROWS = [("| `simulate`, 4 s | 5.54 | 6.12 | 1.10 | 1.61 | 1.61 |", "simulate")
           ("| `sweep`, 8 x 1 s | 8.42 | 10.94 | 1.30 | 0.41 | 0.62 |", "sweep"),
           ("| `tune`, 3 steps, 1 s | 24.42 | 27.22 | 1.11 | 5.91 | 25.97 |", "tune"),
           ("| `tune_robust`, 2 steps, 4 plants, 0.5 s | 10.16 | 11.53 | 1.14 | 1.14 | 10.86 |", "tune_robust")]
-QUOTES += [
-    ("docs/benchmarks.md", row, FCS, f"{prefix}{kind}.{m}", lambda v: f"{v:.2f}")
-    for row, kind in _FROWS for prefix in (_FN, _FB) for m in ("first_call_s", "second_call_s")
-] + [
-    ("docs/benchmarks.md", row, FCS, f"first_call_ratio_compared_over_installed.{kind}", lambda v: f"{v:.2f}")
-    for row, kind in _FROWS
-] + [
+
+
+def _first_call_table(kept: str, rows, value_keys, ratio_key: str) -> list:
+    """The quote rows of a table of first calls: in each row, every value key and the ratio
+    (formats of the call's `kind`), to 2 decimals."""
+    return [("docs/benchmarks.md", row, kept, key.format(kind=kind), lambda v: f"{v:.2f}")
+            for row, kind in rows for key in (*value_keys, ratio_key)]
+
+
+QUOTES += _first_call_table(FCS, _FROWS, [p + "{kind}." + m for p in (_FN, _FB) for m in ("first_call_s", "second_call_s")],
+                            "first_call_ratio_compared_over_installed.{kind}") + [
     ("docs/benchmarks.md", "[`first_calls.json`](first_calls.json) (load average 1.3 at", FCS,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "this first call 1.10x faster", FCS, "first_call_ratio_compared_over_installed.simulate",
@@ -867,13 +871,8 @@ _CROWS = [("| `simulate`, 4 s | 6.53 | 4.23 | 0.65 | 7.15 | 7.20 |", "simulate")
           ("| `sweep`, 8 x 1 s | 9.78 | 7.25 | 0.74 | 10.04 | 10.76 |", "sweep"),
           ("| `tune`, 3 steps, 1 s | 28.46 | 17.59 | 0.62 | 30.97 | 31.64 |", "tune"),
           ("| `tune_robust`, 2 steps, 4 plants, 0.5 s | 12.05 | 8.13 | 0.67 | 12.40 | 14.08 |", "tune_robust")]
-QUOTES += [
-    ("docs/benchmarks.md", row, FCC, f"{prefix.format(mode)}{kind}.first_call_s", lambda v: f"{v:.2f}")
-    for row, kind in _CROWS for prefix in (_CN, _CB) for mode in ("cold", "warm")
-] + [
-    ("docs/benchmarks.md", row, FCC, f"warm_over_cold_first_call.installed.{kind}", lambda v: f"{v:.2f}")
-    for row, kind in _CROWS
-] + [
+QUOTES += _first_call_table(FCC, _CROWS, [p.format(m) + "{kind}.first_call_s" for p in (_CN, _CB) for m in ("cold", "warm")],
+                            "warm_over_cold_first_call.installed.{kind}") + [
     ("docs/benchmarks.md", "[`first_calls_cache.json`](first_calls_cache.json) (load average 1.4 at", FCC,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
     ("README.md", "first call took 4.2 s instead of 6.5 s", FCC, _CN.format("warm") + "simulate.first_call_s",
