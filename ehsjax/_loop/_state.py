@@ -60,11 +60,11 @@ def checks_without_callbacks():
 
     diffrax checks the `SaveAt` times that way whenever they are traced, and JAX's
     persistent compilation cache (`JAX_COMPILATION_CACHE_DIR`) stores no program that
-    has a host callback. The loops' time grids are increasing and inside `[0, t1]` by
-    construction, and a run whose state or saved `(e, u)` turns NaN is reported as
-    failed (code 1), so no failure goes unseen. Kept as it is where the user set `EQX_ON_ERROR` (e.g.
-    `breakpoint`), or where equinox has no such setting. Re-entrant and thread-safe (the
-    loops are traced from several threads by `ehsjax reproduce`)."""
+    has a host callback. The loops' time grids are increasing and inside their solve's
+    interval by construction, and a continuous loop whose state or saved `(e, u)` turns
+    NaN is reported as failed (code 1). Equinox's setting is kept where the user chose
+    one (`EQX_ON_ERROR`, e.g. `breakpoint`) or where equinox has no such setting.
+    Re-entrant and thread-safe (`ehsjax reproduce` traces loops from several threads)."""
     st = _NAN_CHECKS
     active = "EQX_ON_ERROR" not in os.environ and getattr(_eqx_errors, "EQX_ON_ERROR", None) in ("raise", "nan")
     if active:
