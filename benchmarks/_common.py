@@ -118,6 +118,15 @@ def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
     return res
 
 
+def child_env(cache: str | None = None) -> dict:
+    """This process's environment for a timed child, without any JAX persistent-cache
+    setting, and with `JAX_COMPILATION_CACHE_DIR=cache` where `cache` is given."""
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    if cache is not None:
+        env["JAX_COMPILATION_CACHE_DIR"] = str(cache)
+    return env
+
+
 def timed_child(cmd: list[str], env: dict | None = None) -> dict:
     """Run `cmd` as a fresh process (stdout discarded; `env` its environment, default
     this one's): its wall time from here, its CPU time and the peak resident memory of

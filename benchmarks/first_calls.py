@@ -34,7 +34,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
-from _common import check_json_path, emit, git_head, log, machine_record
+from _common import check_json_path, child_env, emit, git_head, log, machine_record
 
 CHILD = r"""
 import json, sys, time
@@ -69,9 +69,7 @@ KINDS = ("simulate", "sweep", "tune", "tune_robust")
 
 
 def _child(kind: str, source: Path | None, cache: str | None = None) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
-    if cache is not None:
-        env["JAX_COMPILATION_CACHE_DIR"] = cache
+    env = child_env(cache)
     if source is not None:
         env["PYTHONPATH"] = str(source) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
     load = os.getloadavg()[0]

@@ -19,27 +19,25 @@ new, empty folder (`JAX_COMPILATION_CACHE_DIR`): the first process compiles and 
 from __future__ import annotations
 
 import json
-import os
 import sys
 from pathlib import Path
 
 import numpy as np
-from _common import emit, fresh_process_arguments, fresh_process_rounds, machine_record, timed_child
+from _common import child_env, emit, fresh_process_arguments, fresh_process_rounds, machine_record, timed_child
 
 COMMAND = ["tune", "--steps", "15", "--t1", "2", "--no-evaluate", "--quiet"]
 SETTINGS = {"reverse mode (the default)": [], "continuous adjoint (--gradient adjoint)": ["--gradient", "adjoint"]}
 
 
 def _one(extra: list[str], out: Path) -> dict:
-    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    folder = None
     if extra and extra[0].startswith("cache:"):  # a --cache setting: its round's folder for this gradient
         mode, extra = extra[0].split(":")[1], extra[1:]
         folder = out.parent / f"cache_{out.name.split('_')[0]}_{'adjoint' if extra else 'reverse'}"
         if (mode == "cold") == folder.exists():
             raise SystemExit(f"{folder}: a cold run needs a new folder, a warm one its cold run's")
         folder.mkdir(exist_ok=True)
-        env["JAX_COMPILATION_CACHE_DIR"] = str(folder)
-    row = timed_child([sys.executable, "-m", "ehsjax", *COMMAND, "--out", str(out), *extra], env)
+    row = timed_child([sys.executable, "-m", "ehsjax", *COMMAND, "--out", str(out), *extra], child_env(folder))
     doc = json.loads(out.read_text())
     return {**row, "cost_history": [float(np.min(c)) for c in doc["history"]["cost"]], "gains": doc["gains"],
             "gradient": doc["meta"]["gradient"], "tune_wall_time_s": doc["meta"]["wall_time_s"]}
