@@ -8,7 +8,10 @@ starts (per start), the compiled peer's one-sided finite differences (8 numbalso
 LSODA solves; skipped with a message without the `peers` extra), and each gradient's
 largest difference from central differences of the forward cost (relative step 1e-4,
 relative to the largest sensitivity). Times: best of `--repeat` warm rounds, the calls
-interleaved; CPU seconds of the whole process.
+interleaved; CPU seconds of the whole process. Each row also gives XLA's temporary
+memory of its compiled program. `--one-block` adds the adjoint at the first `--dt` with
+its whole backward pass in one block (`block` = every interval), to show what the
+blocks save.
 
     python benchmarks/adjoint_gradient.py --t1 1,2 --repeat 3 --json docs/adjoint_gradient.json
 
@@ -36,7 +39,7 @@ from ehsjax.lowlevel import resolve, rollout_terms
 NAMES = ("kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3")
 
 
-def gradients(t1: float, dts, starts: int, seed: int):
+def gradients(t1: float, dts, starts: int, seed: int, one_block: bool):
     """The functions to time, `v0` and the batch of starts."""
     plant, controller, reference = make_loop("proposed-revised")
     spec = tuple(resolve(plant, controller, list(NAMES)))
@@ -51,9 +54,11 @@ def gradients(t1: float, dts, starts: int, seed: int):
     vb = jnp.asarray(np.asarray(v0) * np.random.default_rng(seed).uniform(0.9, 1.1, size=(starts, len(NAMES))))
     fwd = jax.jit(cost)
     fns = {"forward": fwd, "reverse": jax.jit(jax.value_and_grad(cost))}
-    for dt in dts:
-        adjoint = ej.ExponentialAdjoint(dt)
-        fns[f"adjoint, dt {dt * 1e6:g} us"] = jax.jit(jax.value_and_grad(lambda v, a=adjoint: cost(v, a)))
+    settings = [(dt, ej.ExponentialAdjoint(dt), "") for dt in dts]
+    if one_block:
+        settings.append((dts[0], ej.ExponentialAdjoint(dts[0], block=10**9), ", one block"))
+    for dt, adjoint, label in settings:
+        fns[f"adjoint, dt {dt * 1e6:g} us{label}"] = jax.jit(jax.value_and_grad(lambda v, a=adjoint: cost(v, a)))
     batched = {f"{k}, {starts} starts": jax.jit(jax.vmap(f)) for k, f in fns.items() if k != "forward"}
     return fwd, v0, vb, fns, batched
 
@@ -75,8 +80,8 @@ def compiled_fd(t1: float, repeat: int):
     return {k: v for k, v in rows.items() if "finite-difference" in k or "status" in v}
 
 
-def horizon(t1: float, dts, starts: int, repeat: int, seed: int) -> dict:
-    fwd, v0, vb, fns, batched = gradients(t1, dts, starts, seed)
+def horizon(t1: float, dts, starts: int, repeat: int, seed: int, one_block: bool) -> dict:
+    fwd, v0, vb, fns, batched = gradients(t1, dts, starts, seed, one_block)
     calls = {k: (lambda f=f: f(v0)) for k, f in fns.items()}
     calls.update({k: (lambda f=f: f(vb)) for k, f in batched.items()})
     res = interleaved(calls, repeat, f"t1={t1:g}")
@@ -85,7 +90,8 @@ def horizon(t1: float, dts, starts: int, repeat: int, seed: int) -> dict:
     g_cd = central(fwd, v0)
     rows = {}
     for k in calls:
-        row = {"cpu_s": cpu[k], "wall_s": wall[k], "first_call_s": res[k]["first_s"]}
+        row = {"cpu_s": cpu[k], "wall_s": wall[k], "first_call_s": res[k]["first_s"],
+               "xla_temp_bytes": _temp_bytes(fns.get(k, batched.get(k)), vb if "starts" in k else v0)}
         if "starts" in k:
             row.update(cpu_s_per_start=cpu[k] / starts, wall_s_per_start=wall[k] / starts)
         elif k != "forward":
@@ -98,6 +104,11 @@ def horizon(t1: float, dts, starts: int, repeat: int, seed: int) -> dict:
         log(f"t1={t1:g} {k}: {cpu[k]:.3f} s CPU")
     rows.update(compiled_fd(t1, repeat))
     return {"t1": t1, "rows": rows, "central_differences_relative_sensitivities": (g_cd * np.asarray(v0)).tolist()}
+
+
+def _temp_bytes(f, arg) -> int:
+    """XLA's temporary memory of `f`'s compiled program for `arg`."""
+    return int(f.lower(arg).compile().memory_analysis().temp_size_in_bytes)
 
 
 ACCURACY_CASES = {"pid": (("Kp", "Ki", "Kd"), (0.4, 0.7)),
@@ -143,6 +154,7 @@ def main():
     ap.add_argument("--starts", type=int, default=4)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--one-block", action="store_true", help="add the adjoint with one backward block")
     ap.add_argument("--accuracy", action="store_true", help="the accuracy study instead of the timings")
     ap.add_argument("--json", default=None)
     args = ap.parse_args()
@@ -159,7 +171,8 @@ def main():
            "timing": f"best of {args.repeat} warm rounds, the calls interleaved; CPU seconds of the whole process",
            "horizons": {}}
     for t1 in (float(x) for x in args.t1.split(",")):
-        doc["horizons"][f"{t1:g} s"] = horizon(t1, dts, args.starts, args.repeat, args.seed)
+        doc["horizons"][f"{t1:g} s"] = horizon(t1, dts, args.starts, args.repeat, args.seed,
+                                                     args.one_block)
     emit(doc, args.json)
 
 

@@ -170,6 +170,31 @@ def test_bad_step_is_refused(dt):
         ej.ExponentialAdjoint(dt)
 
 
+@pytest.mark.parametrize("block", [0, -3, 2.5, True, "64", None])
+def test_bad_block_is_refused(block):
+    with pytest.raises(ValueError, match=f"block={block!r}"):
+        ej.ExponentialAdjoint(block=block)
+
+
+def test_gradient_does_not_depend_on_the_block():
+    """Blocks of 7 (the front padded with empty intervals) and one block of every
+    interval: the same gradient to rounding; the Jacobians' and exponentials' memory grows
+    with the block, not with the horizon."""
+    plant = ej.ehs_preset("paper")
+    v = jnp.array([500.0, 1e4])
+    compiled = {}
+    for block, t1 in ((7, 0.1), (10**6, 0.1), (7, 0.4), (10**6, 0.4)):
+        f = tuning_cost(plant, ej.PID(), ["Kp", "Ki"], t1, TUNE_OPTIONS, adjoint=ej.ExponentialAdjoint(block=block))
+        compiled[block, t1] = jax.jit(jax.grad(lambda v, f=f: f(v)[0])).lower(v).compile()
+    g7, g_all = np.asarray(compiled[7, 0.1](v)), np.asarray(compiled[10**6, 0.1](v))
+    assert np.all(np.isfinite(g7)) and np.all(g7 != 0)
+    np.testing.assert_allclose(g_all, g7, rtol=1e-10)
+    temp = {key: c.memory_analysis().temp_size_in_bytes for key, c in compiled.items()}
+    # the states kept at the Gauss points grow with the horizon in either case; the
+    # Jacobians and exponentials only with one block of every interval
+    assert temp[10**6, 0.4] - temp[10**6, 0.1] > 4 * (temp[7, 0.4] - temp[7, 0.1])
+
+
 def test_bad_adjoint_and_traced_sample_times_are_refused():
     plant = ej.ehs_preset("paper")
     with pytest.raises(ValueError, match="adjoint="):

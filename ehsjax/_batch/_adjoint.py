@@ -14,8 +14,10 @@ the loop's stiff modes decay as they do, at any step. The cost's sensitivity to 
 sample is added to `lambda` as a jump where the sample was taken. The gradient is
 `mu(0) + lambda(0)^T dz0/dtheta` plus the samples' direct dependence on `theta`.
 
-The Jacobians at every Gauss point and the exponentials of every interval are computed
-as one batch each; only the matrix-vector products run in sequence. The answer
+The Jacobians at the Gauss points and the exponentials of the intervals are computed as
+one batch per block of `block` intervals, the blocks in sequence from the end, so that
+the backward pass's memory does not grow with the horizon; within a block only the
+matrix-vector products run in sequence. The answer
 approximates the exact gradient of the loop, not the gradient of the solver's
 arithmetic: its error falls with `dt` (where the Jacobians vary smoothly, as its square)
 and is checked against central differences and reverse mode in the tests.
@@ -47,18 +49,25 @@ class ExponentialAdjoint(eqx.Module):
 
     - `dt`: the longest adjoint step [s] (default 2.5e-4; the error of the gradient
       falls as `dt^2`).
+    - `block`: how many adjoint steps have their Jacobians and exponentials computed at
+      once in the backward pass (default 64). The backward pass's memory grows with it,
+      not with the horizon; the gradient does not depend on it.
     """
 
     dt: float = 2.5e-4
+    block: int = eqx.field(static=True, default=64)
 
     def __check_init__(self):
         if isinstance(self.dt, bool) or not isinstance(self.dt, int | float) or not (
                 math.isfinite(self.dt) and self.dt > 0):
             raise ValueError(f"ExponentialAdjoint dt must be a finite number > 0 [s]; got dt={self.dt!r}")
+        if isinstance(self.block, bool) or not isinstance(self.block, int | np.integer) or self.block < 1:
+            raise ValueError(f"ExponentialAdjoint block must be an integer >= 1; got block={self.block!r}")
 
     def describe(self) -> str:
         return (f"continuous adjoint linearised along the forward solve, exponential steps of at most {self.dt:g} s "
-                "between the metric samples (Jacobians averaged over two Gauss points each)")
+                "between the metric samples (Jacobians averaged over two Gauss points each), "
+                f"backward in blocks of {self.block}")
 
 
 def _nodes(ts, dt: float):
@@ -124,7 +133,7 @@ def adjoint_rollout(plant, controller, addresses, values, reference, t1, ts, opt
     nodes, gauss, idx = _nodes(ts, adjoint.dt)
     ts, nodes_j, gauss_j = (jnp.asarray(a) for a in (np.asarray(ts, np.float64), nodes, gauss))
     h = jnp.diff(nodes_j)
-    return _samples(values, (plant, controller, addresses, reference, t1, ts, gauss_j, h, idx, options))
+    return _samples(values, (plant, controller, addresses, reference, t1, ts, gauss_j, h, idx, adjoint.block, options))
 
 
 def _parts(values, rest):
@@ -142,7 +151,7 @@ def _initial_scaled(values, rest):
 
 
 def _forward(values, rest):
-    plant, controller, addresses, reference, t1, ts, gauss, h, idx, options = rest
+    plant, controller, addresses, reference, t1, ts, gauss, h, idx, _, options = rest
     p, c = configure(plant, controller, addresses, values)
 
     def subs(error_and_u, state):
@@ -176,7 +185,7 @@ def _samples_bwd(residuals, cotangent, perturbed, values, rest):
     zs, zm = residuals
     g_em = cotangent[0]
     g_em = jnp.zeros_like(zs[:, :2]) if g_em is None else g_em
-    gauss, h, idx = rest[6], rest[7], rest[8]
+    gauss, h, idx, size = rest[6:10]
     n, k = zs.shape[1], values.shape[0]
     # the samples' own sensitivities: a jump of lambda at each sample, and theta's direct part
     _, vjp = jax.vjp(lambda zz, vv: _samples_of(vv, rest, zz), zs, values)
@@ -193,18 +202,32 @@ def _samples_bwd(residuals, cotangent, perturbed, values, rest):
         b = jax.jacfwd(field, argnums=1)(z, jnp.zeros(k), t)
         return a.T, b.T
 
-    m, c = jax.vmap(generator)(gauss, zm)
-    m = 0.5 * (m[0::2] + m[1::2])  # the two-point Gauss rule over each interval
-    c = 0.5 * (c[0::2] + c[1::2])
-    e, f = _expm(h[:, None, None] * m, h[:, None, None] * c)
+    # Backwards block by block: each block's Jacobians and exponentials as one batch, so
+    # that memory grows with `block`, not with the horizon. The front is padded with empty
+    # intervals (h = 0: identity propagators, no jump).
     jumps = jnp.zeros((h.shape[0] + 1, n), zs.dtype).at[idx].set(jump)
+    size = min(size, h.shape[0])
+    blocks = -(-h.shape[0] // size)
+    pad = blocks * size - h.shape[0]
+    h_b = jnp.concatenate([jnp.zeros(pad, h.dtype), h]).reshape(blocks, -1)
+    t_b = jnp.concatenate([jnp.zeros(2 * pad, gauss.dtype), gauss]).reshape(blocks, -1)
+    z_b = jnp.concatenate([jnp.broadcast_to(zm[:1], (2 * pad, n)), zm]).reshape(blocks, -1, n)
+    j_b = jnp.concatenate([jnp.zeros((pad, n), zs.dtype), jumps[:-1]]).reshape(blocks, -1, n)
+
+    def block(s, inputs):
+        h, t, z, j = inputs
+        m, c = jax.vmap(generator)(t, z)
+        m = 0.5 * (m[0::2] + m[1::2])  # the two-point Gauss rule over each interval
+        c = 0.5 * (c[0::2] + c[1::2])
+        e, f = _expm(h[:, None, None] * m, h[:, None, None] * c)
+        return jax.lax.scan(back, s, (e, f, j), reverse=True)[0], None
 
     def back(s, inputs):
         lam, mu = s
         e, f, j = inputs
         return (e @ lam + j, mu + f @ lam), None
 
-    (lam0, mu0), _ = jax.lax.scan(back, (jumps[-1], jnp.zeros(k, zs.dtype)), (e, f, jumps[:-1]), reverse=True)
+    (lam0, mu0), _ = jax.lax.scan(block, (jumps[-1], jnp.zeros(k, zs.dtype)), (h_b, t_b, z_b, j_b), reverse=True)
     mu0 = mu0 / d
     _, vjp0 = jax.vjp(lambda vv: _initial_scaled(vv, rest), values)
     return mu0 + direct + vjp0(lam0)[0]
