@@ -535,11 +535,63 @@ def _tracking(e, ts, t1):
     return float(np.mean(e[w] ** 2))
 
 
-def summary_table(t1, n_batch, repeat, seed, with_compiled=True, with_scipy=True, grad_batch=4):
-    """proposed-revised, preset paper, horizon t1: every peer and ehsjax, back to back."""
+def _gradient_rows(plant, controller, reference, t1, ts_fd, repeat, grad_batch, seed):
+    """ehsjax's gradient of the tuning cost (log of the steady mean e^2 on a 5e-4 s grid) in
+    7 gains: reverse mode, forward mode and the continuous adjoint (`tune`'s default), and
+    reverse mode and the adjoint vmapped over `grad_batch` starts."""
     import diffrax
     import jax.numpy as jnp
 
+    rows = {}
+    names = list(GRAD_NAMES)
+    spec = tuple(resolve(plant, controller, names))
+    g0 = controller.gains()
+    v0 = jnp.array([g0[n] for n in names])
+    tsj = jnp.asarray(ts_fd)
+    opts = ej.Options(bounds=ej.Bounds(enabled=False), metric_dt=5e-4)
+
+    def cost(v, adjoint=None):
+        tr, *_ = rollout_terms(plant, controller, spec, v, reference, t1, tsj, opts, (t1 / 2, t1), adjoint=adjoint)
+        return jnp.log(tr)
+
+    def adjoint_cost(v):
+        return cost(v, ej.ExponentialAdjoint())
+
+    fwd = jax.jit(cost)
+    rev = jax.jit(jax.value_and_grad(cost))
+    fwm = jax.jit(lambda v: (cost(v), jax.jacfwd(lambda x: cost(x, diffrax.ForwardMode()))(v)))
+    adj = jax.jit(jax.value_and_grad(adjoint_cost))
+    for f in (fwd, rev, fwm, adj):
+        jax.block_until_ready(f(v0))  # compile
+    val, w_f, c_f, _ = _timed(lambda: jax.block_until_ready(fwd(v0)), repeat)
+    (val_r, g_r), w_r, c_r, _ = _timed(lambda: jax.block_until_ready(rev(v0)), repeat)
+    (val_m, g_m), w_m, c_m, _ = _timed(lambda: jax.block_until_ready(fwm(v0)), repeat)
+    (val_a, g_a), w_a, c_a, _ = _timed(lambda: jax.block_until_ready(adj(v0)), repeat)
+    g_r, g_m, g_a = np.asarray(g_r), np.asarray(g_m), np.asarray(g_a)
+    rows["ehsjax tuning cost, forward only"] = {"wall_s": w_f, "cpu_s": c_f, "value": float(val)}
+    rows["ehsjax gradient in 7 gains, reverse mode (recursive checkpointing)"] = {
+        "wall_s": w_r, "cpu_s": c_r, "over_forward_cpu": c_r / c_f,
+        "relative_sensitivities": (g_r * np.asarray(v0)).tolist()}
+    rows["ehsjax gradient in 7 gains, forward mode (jacfwd, diffrax.ForwardMode)"] = {
+        "wall_s": w_m, "cpu_s": c_m, "over_forward_cpu": c_m / c_f,
+        "max_rel_diff_vs_reverse": float(np.max(np.abs(g_m - g_r)) / np.max(np.abs(g_r)))}
+    rows["ehsjax gradient in 7 gains, continuous adjoint (ExponentialAdjoint, tune's default)"] = {
+        "wall_s": w_a, "cpu_s": c_a, "over_forward_cpu": c_a / c_f,
+        "max_rel_diff_vs_reverse": float(np.max(np.abs(g_a - g_r)) / np.max(np.abs(g_r)))}
+    if grad_batch > 1:
+        rng = np.random.default_rng(seed)
+        vb = jnp.asarray(np.asarray(v0) * rng.uniform(0.9, 1.1, size=(grad_batch, len(names))))
+        for label, f in (("reverse mode", cost), ("continuous adjoint", adjoint_cost)):
+            batched = jax.jit(jax.vmap(jax.value_and_grad(f)))
+            jax.block_until_ready(batched(vb))
+            _, w_b, c_b, _ = _timed(lambda b=batched: jax.block_until_ready(b(vb)), 1)
+            rows[f"ehsjax gradient in 7 gains, {label}, {grad_batch} starts vmapped (per start)"] = {
+                "wall_s": w_b / grad_batch, "cpu_s": c_b / grad_batch}
+    return rows
+
+
+def summary_table(t1, n_batch, repeat, seed, with_compiled=True, with_scipy=True, grad_batch=4):
+    """proposed-revised, preset paper, horizon t1: every peer and ehsjax, back to back."""
     plant, controller, reference = make_loop("proposed-revised")
     rows = {}
     ts_fd = ej.metric_grid(t1, 5e-4)
@@ -575,49 +627,14 @@ def summary_table(t1, n_batch, repeat, seed, with_compiled=True, with_scipy=True
     rows[f"diffrax.Dopri8 in place of the default solver: sweep ({n_batch} configurations, per configuration)"] = {
         "wall_s": w / n_batch, "cpu_s": c / n_batch, "batch_wall_s": w, "batch_cpu_s": c,
         "n_success": int(np.sum(res_d.result == 0)), "steps_per_config_median": float(np.median(res_d.num_steps))}
-    # ehsjax gradient of the tuning cost (log of the steady mean e^2 on a 5e-4 s grid), 7 gains
-    names = list(GRAD_NAMES)
-    spec = tuple(resolve(plant, controller, names))
-    g0 = controller.gains()
-    v0 = jnp.array([g0[n] for n in names])
-    tsj = jnp.asarray(ts_fd)
-    opts = ej.Options(bounds=ej.Bounds(enabled=False), metric_dt=5e-4)
-
-    def cost(v, adjoint=None):
-        tr, *_ = rollout_terms(plant, controller, spec, v, reference, t1, tsj, opts, (t1 / 2, t1), adjoint=adjoint)
-        return jnp.log(tr)
-
-    fwd = jax.jit(cost)
-    rev = jax.jit(jax.value_and_grad(cost))
-    fwm = jax.jit(lambda v: (cost(v), jax.jacfwd(lambda x: cost(x, diffrax.ForwardMode()))(v)))
-    for f in (fwd, rev, fwm):
-        jax.block_until_ready(f(v0))  # compile
-    val, w_f, c_f, _ = _timed(lambda: jax.block_until_ready(fwd(v0)), repeat)
-    (val_r, g_r), w_r, c_r, _ = _timed(lambda: jax.block_until_ready(rev(v0)), repeat)
-    (val_m, g_m), w_m, c_m, _ = _timed(lambda: jax.block_until_ready(fwm(v0)), repeat)
-    g_r, g_m = np.asarray(g_r), np.asarray(g_m)
-    rows["ehsjax tuning cost, forward only"] = {"wall_s": w_f, "cpu_s": c_f, "value": float(val)}
-    rows["ehsjax gradient in 7 gains, reverse mode (recursive checkpointing)"] = {
-        "wall_s": w_r, "cpu_s": c_r, "over_forward_cpu": c_r / c_f,
-        "relative_sensitivities": (g_r * np.asarray(v0)).tolist()}
-    rows["ehsjax gradient in 7 gains, forward mode (jacfwd, diffrax.ForwardMode)"] = {
-        "wall_s": w_m, "cpu_s": c_m, "over_forward_cpu": c_m / c_f,
-        "max_rel_diff_vs_reverse": float(np.max(np.abs(g_m - g_r)) / np.max(np.abs(g_r)))}
-    if grad_batch > 1:
-        rng = np.random.default_rng(seed)
-        vb = jnp.asarray(np.asarray(v0) * rng.uniform(0.9, 1.1, size=(grad_batch, len(names))))
-        revb = jax.jit(jax.vmap(jax.value_and_grad(cost)))
-        jax.block_until_ready(revb(vb))
-        _, w_b, c_b, _ = _timed(lambda: jax.block_until_ready(revb(vb)), 1)
-        rows[f"ehsjax gradient in 7 gains, reverse mode, {grad_batch} starts vmapped (per start)"] = {
-            "wall_s": w_b / grad_batch, "cpu_s": c_b / grad_batch}
+    rows.update(_gradient_rows(plant, controller, reference, t1, ts_fd, repeat, grad_batch, seed))
     if with_scipy:
         r = scipy_solve("LSODA", 1e-8, t1, ts_m, e_ref, 600.0)
         rows["scipy LSODA, rtol 1e-8, per-state atol (one configuration)"] = {
             "wall_s": r["wall_s"], "cpu_s": r["cpu_s"], "nfev": r.get("nfev"), "status": r.get("status"),
             "max_abs_e_minus_e_tight_m": r.get("max_abs_e_minus_e_tight_m")}
     if with_compiled:
-        cp = _compiled_rows(t1, ts_m, e_ref, ts_fd, names, repeat)
+        cp = _compiled_rows(t1, ts_m, e_ref, ts_fd, list(GRAD_NAMES), repeat)
         rows.update(cp)
     rows.update(_matched_rows(t1, n_batch, repeat, seed, e_ref, ts_m, with_compiled))
     return {"loop": "proposed-revised", "preset": "paper", "t1": t1, "solver": ej.DEFAULT_SOLVER.describe(),
@@ -774,6 +791,14 @@ def summary_ratios(tab):
         out["forward_mode_gradient_over_forward_cpu"] = fwm["cpu_s"] / fwd["cpu_s"]
     if rev and cfd:
         out["compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu"] = cfd["cpu_s"] / rev["cpu_s"]
+    adj, adj_b = get("ehsjax gradient in 7 gains, continuous adjoint (Exp"), \
+        get("ehsjax gradient in 7 gains, continuous adjoint, ")
+    if adj and fwd:
+        out["adjoint_gradient_over_forward_cpu"] = adj["cpu_s"] / fwd["cpu_s"]
+    if adj and cfd:
+        out["compiled_fd_gradient_over_ehsjax_adjoint_gradient_cpu"] = cfd["cpu_s"] / adj["cpu_s"]
+    if adj_b and cfd:
+        out["compiled_fd_gradient_over_ehsjax_batched_adjoint_gradient_per_start_cpu"] = cfd["cpu_s"] / adj_b["cpu_s"]
     mb, mc = get("matched accuracy: ehsjax sweep"), get("matched accuracy: compiled peer, ")
     if mb and mc:
         out["matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core"] = (

@@ -6,7 +6,8 @@ builds `proposed-revised` on preset `paper` and times:
 
 - `simulate`: the README quickstart, t1 = 4 s; then again with kappa1 = 510;
 - `sweep`: 8 configurations of kappa1 in [400, 600], t1 = 1 s; then kappa1 in [450, 650];
-- `tune`: 3 steps over t1 = 1 s (7 gains, one start, reverse mode); then 3 steps from kappa1 = 510
+- `tune`: 3 steps over t1 = 1 s (7 gains, one start, reverse mode: `tune`'s default gradient
+  when the kept files were measured); then 3 steps from kappa1 = 510
   (its second call reuses the programs the first compiled);
 - `tune_robust`: PID, Kp, 4 training plants, 2 steps over t1 = 0.5 s, no certificate; then from Kp x 1.1.
 
@@ -38,6 +39,7 @@ from _common import check_json_path, child_env, emit, git_head, log, machine_rec
 
 CHILD = r"""
 import json, sys, time
+import diffrax
 import numpy as np
 t0 = time.perf_counter()
 import ehsjax as ej
@@ -52,8 +54,8 @@ def run(c, shift):
     if kind == "sweep":
         r = ej.sweep(plant, c, {"kappa1": np.linspace(400.0, 600.0, 8) + shift}, t1=1.0)
         return {"rms_error_steady": [float(v) for v in r.metrics["rms_error_steady"]]}
-    if kind == "tune":
-        r = ej.tune(plant, c, t1=1.0, steps=3)
+    if kind == "tune":  # reverse mode, as the kept files measured it
+        r = ej.tune(plant, c, t1=1.0, steps=3, adjoint=diffrax.RecursiveCheckpointAdjoint())
         return {"cost_history": [float(np.min(v)) for v in r.history["cost"]]}
     pid = ej.PID() if shift == 0.0 else ej.PID().with_gains({"Kp": 1.1 * float(ej.PID().Kp)})
     r = ej.tune_robust(plant, pid, ej.Spec(e_max=1e-3, u_max=500.0), ("Kp",), train_samples=4, steps=2, t1=0.5,

@@ -1,5 +1,6 @@
 """`ehsjax tune` timed from fresh processes, with each gradient: reverse mode through the
-solver (the default) and the loop's continuous adjoint (`--gradient adjoint`), in turn.
+solver (`--gradient reverse`) and the loop's continuous adjoint (`--gradient adjoint`, the
+default), in turn.
 
 Each round runs `ehsjax tune --steps 15 --t1 2 --no-evaluate --out FILE` (proposed-revised,
 preset paper, 7 gains, one start; import and every compilation included) in a new Python
@@ -26,14 +27,15 @@ import numpy as np
 from _common import child_env, emit, fresh_process_arguments, fresh_process_rounds, machine_record, timed_child
 
 COMMAND = ["tune", "--steps", "15", "--t1", "2", "--no-evaluate", "--quiet"]
-SETTINGS = {"reverse mode (the default)": [], "continuous adjoint (--gradient adjoint)": ["--gradient", "adjoint"]}
+SETTINGS = {"reverse mode (--gradient reverse)": ["--gradient", "reverse"],
+            "continuous adjoint (--gradient adjoint, the default)": ["--gradient", "adjoint"]}
 
 
 def _one(extra: list[str], out: Path) -> dict:
     folder = None
     if extra and extra[0].startswith("cache:"):  # a --cache setting: its round's folder for this gradient
         mode, extra = extra[0].split(":")[1], extra[1:]
-        folder = out.parent / f"cache_{out.name.split('_')[0]}_{'adjoint' if extra else 'reverse'}"
+        folder = out.parent / f"cache_{out.name.split('_')[0]}_{extra[-1]}"
         if (mode == "cold") == folder.exists():
             raise SystemExit(f"{folder}: a cold run needs a new folder, a warm one its cold run's")
         folder.mkdir(exist_ok=True)

@@ -216,7 +216,8 @@ def test_small_runs_print_the_expected_time(tmp_path, capsys):
     (["--params", ""], ["--params"]),
     (["--gradient", "adjoint", "--adjoint-dt", "0"], ["--adjoint-dt", "0.0"]),
     (["--gradient", "adjoint", "--adjoint-dt", "nan"], ["--adjoint-dt", "nan"]),
-    (["--adjoint-dt", "1e-4"], ["--adjoint-dt", "--gradient adjoint"]),
+    (["--adjoint-dt", "0"], ["--adjoint-dt", "0.0"]),
+    (["--gradient", "reverse", "--adjoint-dt", "1e-4"], ["--adjoint-dt", "--gradient reverse"]),
 ])
 def test_tune_bad_numbers_and_names(tmp_path, capsys, extra, words):
     out = tmp_path / "t.json"

@@ -12,6 +12,7 @@ import json
 import types
 from pathlib import Path
 
+import diffrax
 import pytest
 from helpers import listing, refused
 
@@ -190,10 +191,10 @@ def test_tune_request_resolves_gains_and_the_generalisation_check(tmp_path):
     req = _tune.tune_request(_parse(["tune", "--controller", "pid", "--params", "Kp", "--perturb", "m,Fext",
                                      "--out", out]))
     assert req.perturbed == ("m", "Fext")
-    assert req.adjoint is None  # reverse mode, the default
-    req = _tune.tune_request(_parse(["tune", "--controller", "pid", "--params", "Kp", "--gradient", "adjoint",
+    assert req.adjoint == ej.ExponentialAdjoint()  # the continuous adjoint, the default
+    req = _tune.tune_request(_parse(["tune", "--controller", "pid", "--params", "Kp", "--gradient", "reverse",
                                      "--out", out]))
-    assert req.adjoint == ej.ExponentialAdjoint()
+    assert isinstance(req.adjoint, diffrax.RecursiveCheckpointAdjoint)
     req = _tune.tune_request(_parse(["tune", "--controller", "pid", "--params", "Kp", "--gradient", "adjoint",
                                      "--adjoint-dt", "1e-4", "--out", out]))
     assert req.adjoint.dt == 1e-4

@@ -105,27 +105,27 @@ QUOTES = [
     ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
      "rows.batch 256.max_relative_metric_difference", lambda v: f"{v:.1e}".replace("e-05", "e-5")),
     # the one-run table (docs/closed_loop_cost.json) and the runs before it
-    ("docs/benchmarks.md", 'as it runs one configuration). Load average 0.3 at the start.', CLC,
+    ("docs/benchmarks.md", 'as it runs one configuration). Load average 0.8 at the start.', CLC,
      'machine.load_average_1_5_15_min_at_start.0', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'costs 1.43x (1 s) and 1.42x (2 s) more per', CLC,
+    ("docs/benchmarks.md", 'costs 1.23x (1 s) and 1.27x (2 s) more per', CLC,
      'table.0.ratios.sweep_with_diffrax_dopri8_over_default_per_config_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'costs 1.43x (1 s) and 1.42x (2 s) more per', CLC,
+    ("docs/benchmarks.md", 'costs 1.23x (1 s) and 1.27x (2 s) more per', CLC,
      'table.1.ratios.sweep_with_diffrax_dopri8_over_default_per_config_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'costs 1.11x (1 s) and\n  1.03x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs 1.05x (1 s) and\n  0.94x (2 s)', CLC,
      'table.0.ratios.simulate_with_diffrax_dopri8_over_default_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'costs 1.11x (1 s) and\n  1.03x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs 1.05x (1 s) and\n  0.94x (2 s)', CLC,
      'table.1.ratios.simulate_with_diffrax_dopri8_over_default_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'ehsjax is 63x (1 s) and 54x (2 s)', CLC,
+    ("docs/benchmarks.md", 'ehsjax is 51x (1 s) and 45x (2 s)', CLC,
      'table.0.ratios.scipy_over_batched_per_config_cpu', lambda v: f"{v:.0f}"),
-    ("docs/benchmarks.md", 'ehsjax is 63x (1 s) and 54x (2 s)', CLC,
+    ("docs/benchmarks.md", 'ehsjax is 51x (1 s) and 45x (2 s)', CLC,
      'table.1.ratios.scipy_over_batched_per_config_cpu', lambda v: f"{v:.0f}"),
-    ("docs/benchmarks.md", 'costs\n  1.15x (1 s) and 1.28x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs\n  0.95x (1 s) and 0.93x (2 s)', CLC,
      'table.0.ratios.compiled_over_batched_per_config_cpu', lambda v: f"{1 / v:.2f}"),
-    ("docs/benchmarks.md", 'costs\n  1.15x (1 s) and 1.28x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs\n  0.95x (1 s) and 0.93x (2 s)', CLC,
      'table.1.ratios.compiled_over_batched_per_config_cpu', lambda v: f"{1 / v:.2f}"),
-    ("docs/benchmarks.md", '(ratios\n  0.871 and 0.784)', CLC,
+    ("docs/benchmarks.md", '(ratios\n  1.058 and 1.077)', CLC,
      'table.0.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", '(ratios\n  0.871 and 0.784)', CLC,
+    ("docs/benchmarks.md", '(ratios\n  1.058 and 1.077)', CLC,
      'table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", '(load 0.4 at its start, the other 0.6)', CLC_MLIR,
      'machine.load_average_1_5_15_min_at_start.0', lambda v: f"{v:.1f}"),
@@ -147,17 +147,17 @@ QUOTES = [
      'table.0.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", 'peer 0.721 -> 0.799 and 0.740 -> 0.788', CLC_NOM,
      'table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", '(the compiled peer 0.0974 CPU s over\n  1 s in the run with `diffrax.Dopri8` as the default, 0.0479 here)', CLC_PREV,
+    ("docs/benchmarks.md", '(the compiled peer 0.0974 CPU s over\n  1 s in the run with `diffrax.Dopri8` as the default, 0.0341 here)', CLC_PREV,
      f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
-    ("docs/benchmarks.md", '(the compiled peer 0.0974 CPU s over\n  1 s in the run with `diffrax.Dopri8` as the default, 0.0479 here)', CLC,
+    ("docs/benchmarks.md", '(the compiled peer 0.0974 CPU s over\n  1 s in the run with `diffrax.Dopri8` as the default, 0.0341 here)', CLC,
      f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
     ("docs/benchmarks.md", '`ehsjax.tolerance_search` answered rtol\n  1e-7', CLC,
      'table.0.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, per configuration).rtol', lambda v: f"{v:.0e}".replace("e-0", "e-")),
     ("docs/benchmarks.md", '(at 1e-6 the worst checked configuration was 2.5e-08 m off', CLC,
      'table.0.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, per configuration).worst_error_of_the_checked_by_rtol_m.1e-06', lambda v: f"{v:.1e}"),
-    ("docs/benchmarks.md", 'given within 1e-8 m); 4 812 steps per configuration over 1 s', CLC,
+    ("docs/benchmarks.md", 'given within 1e-8 m); 4 810 steps per configuration over 1 s', CLC,
      'table.0.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, per configuration).steps_per_config_median', lambda v: f"{v:,.0f}".replace(",", " ")),
-    ("docs/benchmarks.md", 'instead\n  of 7 470 at the default', CLC,
+    ("docs/benchmarks.md", 'instead\n  of 7 468 at the default', CLC,
      'table.0.rows.ehsjax sweep (64 configurations, per configuration).steps_per_config_median', lambda v: f"{v:,.0f}".replace(",", " ")),
     ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC,
      'table.0.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).errors_by_rtol_m.1e-07', lambda v: f"{v:.1e}".replace("e-0", "e-")),
@@ -165,9 +165,9 @@ QUOTES = [
      'table.1.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).errors_by_rtol_m.1e-07', lambda v: f"{v:.1e}".replace("e-0", "e-")),
     ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC,
      'table.0.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).errors_by_rtol_m.1e-06', lambda v: f"{v:.1e}".replace("e-0", "e-")),
-    ("docs/benchmarks.md", "0.953x the compiled peer's over\n  1 s and 1.51x over 2 s", CLC,
+    ("docs/benchmarks.md", "1.23x the compiled peer's over\n  1 s and 1.91x over 2 s", CLC,
      'table.0.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3g}"),
-    ("docs/benchmarks.md", "0.953x the compiled peer's over\n  1 s and 1.51x over 2 s", CLC,
+    ("docs/benchmarks.md", "1.23x the compiled peer's over\n  1 s and 1.91x over 2 s", CLC,
      'table.1.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3g}"),
     ("docs/benchmarks.md", 'LSODA at 1e-7 needs 147 415', CLC,
      'table.1.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).nfev', lambda v: f"{v:,.0f}".replace(",", " ")),
@@ -177,29 +177,29 @@ QUOTES = [
      'table.0.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.2f}"),
     ("docs/benchmarks.md", 'found 1e-6 and reported 1.16x and 1.63x', CLC_NOM,
      'table.1.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'One `simulate` costs 6.4x (1 s) and 6.9x (2 s)', CLC,
+    ("docs/benchmarks.md", 'One `simulate` costs 5.3x (1 s) and 5.5x (2 s)', CLC,
      'table.0.ratios.single_over_compiled_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'One `simulate` costs 6.4x (1 s) and 6.9x (2 s)', CLC,
+    ("docs/benchmarks.md", 'One `simulate` costs 5.3x (1 s) and 5.5x (2 s)', CLC,
      'table.1.ratios.single_over_compiled_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'costs 7.4-7.6x a forward run in this run', CLC,
+    ("docs/benchmarks.md", 'costs 6.3-7.2x a forward run in this run', CLC,
      'table.0.ratios.reverse_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'costs 7.4-7.6x a forward run in this run', CLC,
+    ("docs/benchmarks.md", 'costs 6.3-7.2x a forward run in this run', CLC,
      'table.1.ratios.reverse_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "5.9x (1 s) and 5.6x (2 s) the\n  compiled peer's finite differences", CLC,
+    ("docs/benchmarks.md", "3.7x (1 s) and 4.4x (2 s) the\n  compiled peer's finite differences", CLC,
      'table.0.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{1 / v:.1f}"),
-    ("docs/benchmarks.md", "5.9x (1 s) and 5.6x (2 s) the\n  compiled peer's finite differences", CLC,
+    ("docs/benchmarks.md", "3.7x (1 s) and 4.4x (2 s) the\n  compiled peer's finite differences", CLC,
      'table.1.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{1 / v:.1f}"),
-    ("docs/benchmarks.md", '(ratios 0.17 and 0.178)', CLC,
+    ("docs/benchmarks.md", '(ratios 0.272 and 0.225)', CLC,
      'table.0.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{v:.3g}"),
-    ("docs/benchmarks.md", '(ratios 0.17 and 0.178)', CLC,
+    ("docs/benchmarks.md", '(ratios 0.272 and 0.225)', CLC,
      'table.1.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{v:.3g}"),
-    ("docs/benchmarks.md", 'about as much or more (7.6x and 8.8x)', CLC,
+    ("docs/benchmarks.md", 'about as much or more (7.3x and 15.5x)', CLC,
      'table.0.ratios.forward_mode_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'about as much or more (7.6x and 8.8x)', CLC,
+    ("docs/benchmarks.md", 'about as much or more (7.3x and 15.5x)', CLC,
      'table.1.ratios.forward_mode_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "gradient costs 0.673 s per start on 1 s, 1.9x the peer's 0.361 s", CLC,
+    ("docs/benchmarks.md", "gradient costs 0.362 s per start on 1 s, 1.3x the peer's 0.269 s", CLC,
      'table.0.rows.ehsjax gradient in 7 gains, reverse mode, 4 starts vmapped (per start).cpu_s', lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", "gradient costs 0.673 s per start on 1 s, 1.9x the peer's 0.361 s", CLC,
+    ("docs/benchmarks.md", "gradient costs 0.362 s per start on 1 s, 1.3x the peer's 0.269 s", CLC,
      'table.0.rows.compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves).cpu_s', lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", "the odd power 25.2 ns per element", RHS_NOW, "ns_per_f64_element.odd power, pow", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "with `pow` against 16.3 ns as `exp(a log)`", RHS_NOW, "ns_per_f64_element.odd power, exp(a log)", lambda v: f"{v:.1f}"),
@@ -689,19 +689,24 @@ def _cpu_wall(v):
 
 
 _ADJ_ROWS = [
-    ("| the cost alone (forward) | 0.247 (0.247) | 1 | | 0.628 (0.628) | 1 | |", "forward",
+    ("| the cost alone (forward) | 0.167 (0.146) | 1 | | 0.437 (0.385) | 1 | |", "forward",
      ("cpu_s", "wall_s")),
-    ("| reverse mode through the solver | 1.74 (1.47) | 7.05 | 1.3e-05 | 4.68 (3.94) | 7.46 | 1.1e-04 |", "reverse",
+    ("| reverse mode through the solver | 0.927 (0.804) | 5.53 | 3.4e-05 | 2.57 (2.21) | 5.87 | 1.1e-04 |", "reverse",
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| `ExponentialAdjoint()` (dt 2.5e-4 s) | 0.544 (0.463) | 2.20 | 9.9e-05 | 1.30 (1.09) | 2.07 | 1.9e-04 |", _A1,
+    ("| `ExponentialAdjoint()` (dt 2.5e-4 s) | 0.250 (0.225) | 1.49 | 1.0e-04 | 0.594 (0.539) | 1.36 | 1.9e-04 |", _A1,
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| `ExponentialAdjoint(1.25e-4)` | 0.818 (0.632) | 3.31 | 8.1e-06 | 1.95 (1.53) | 3.11 | 1.2e-04 |", _A2,
+    ("| `ExponentialAdjoint(1.25e-4)` | 0.345 (0.294) | 2.06 | 3.8e-05 | 0.807 (0.698) | 1.85 | 1.2e-04 |", _A2,
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| reverse mode, 4 starts vmapped, per start | 0.659 | | | 1.69 | | |", "reverse, 4 starts",
+    ("| reverse mode, 4 starts vmapped, per start | 0.342 | | | 0.893 | | |", "reverse, 4 starts",
      ("cpu_s_per_start",)),
-    ("| `ExponentialAdjoint()`, 4 starts vmapped, per start | 0.532 | | | 1.15 | | |", _A1 + ", 4 starts",
+    ("| `ExponentialAdjoint()`, 4 starts vmapped, per start | 0.214 | | | 0.497 | | |", _A1 + ", 4 starts",
      ("cpu_s_per_start",)),
+    ("| `ExponentialAdjoint(block=10**9)` (one block) | 0.313 (0.264) | 1.87 | 1.0e-04 | 0.808 (0.683) | 1.85 | 1.9e-04 |",
+     _A1 + ", one block", ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
 ]
+_ADJ_MEM = [("| reverse mode through the solver | 0.707 | 0.883 | 2.66 | 3.29 |", "reverse"),
+            ("| `ExponentialAdjoint()` (blocks of 64) | 4.23 | 8.34 | 18.2 | 36.2 |", _A1),
+            ("| `ExponentialAdjoint(block=10**9)` (one block) | 91.4 | 183 | 354 | 709 |", _A1 + ", one block")]
 _ADJ_FMT = {"over_forward_cpu": lambda v: f"{v:.2f}", "max_diff_vs_central_differences_relative_to_largest":
             lambda v: f"{v:.1e}"}
 _FD = "compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves)"
@@ -717,7 +722,10 @@ QUOTES += [
     for row, name, keys in _ADJ_ROWS for h in (1, 2) for key in keys
 ] + [
     ("docs/benchmarks.md", f"| compiled peer: one-sided finite differences (8 LSODA solves) | {a} | | | {b} | | |",
-     ADJ, _AH.format(h, _FD) + "cpu_s", _cpu_wall) for h, (a, b) in [(1, ("0.376", "0.845")), (2, ("0.376", "0.845"))]
+     ADJ, _AH.format(h, _FD) + "cpu_s", _cpu_wall) for h, (a, b) in [(1, ("0.238", "0.590")), (2, ("0.238", "0.590"))]
+] + [
+    ("docs/benchmarks.md", row, ADJ, _AH.format(h, name + starts) + "xla_temp_bytes", lambda v: f"{v / 1e6:.3g}")
+    for row, name in _ADJ_MEM for h in (1, 2) for starts in ("", ", 4 starts")
 ] + [
     ("docs/benchmarks.md", row, ACC, f"cases.{case}.by_step.{step}.max_diff_relative_to_largest", lambda v: f"{v:.1e}")
     for row, case in _ACC_ROWS for step in ("250000 ns", "62500 ns", "15625 ns")
@@ -731,44 +739,39 @@ QUOTES += [
     for text, f in [("load average 1.4 at the start: Dopri8 at rtol", ACC)]
 ] + [
     ("docs/benchmarks.md", text, ADJ, key, fmt) for text, key, fmt in [
-        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 0.7 at",
+        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 1.0 at",
          "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-        ("run, against 7.05x and 7.46x for reverse mode", _AH.format(1, "reverse") + "over_forward_cpu",
+        ("run, against 5.53x and 5.87x for reverse mode", _AH.format(1, "reverse") + "over_forward_cpu",
          lambda v: f"{v:.2f}"),
-        ("run, against 7.05x and 7.46x for reverse mode", _AH.format(2, "reverse") + "over_forward_cpu",
+        ("run, against 5.53x and 5.87x for reverse mode", _AH.format(2, "reverse") + "over_forward_cpu",
          lambda v: f"{v:.2f}"),
-        ("differences on one core (0.532 against 0.376 s over 1 s, 1.15 against 0.845 s", _AH.format(1, _FD) + "cpu_s",
+        ("compiled peer's finite differences on one core (0.214 against 0.238 s over 1 s,",
+         _AH.format(1, _A1 + ", 4 starts") + "cpu_s_per_start", _cpu_wall),
+        ("compiled peer's finite differences on one core (0.214 against 0.238 s over 1 s,", _AH.format(1, _FD) + "cpu_s",
          _cpu_wall),
-        ("differences on one core (0.532 against 0.376 s over 1 s, 1.15 against 0.845 s", _AH.format(2, _FD) + "cpu_s",
+        ("0.497 against 0.590 s over 2 s); one configuration", _AH.format(2, _A1 + ", 4 starts") + "cpu_s_per_start",
          _cpu_wall),
-        ("differences on one core (0.532 against 0.376 s over 1 s, 1.15 against 0.845 s",
-         _AH.format(2, _A1 + ", 4 starts") + "cpu_s_per_start", _cpu_wall),
-        ("21.0 s over 1 s)", _AH.format(1, "reverse") + "first_call_s", lambda v: f"{v:.1f}"),
-        ("(9.8 against", _AH.format(1, _A1) + "first_call_s", lambda v: f"{v:.1f}"),
+        ("0.497 against 0.590 s over 2 s); one configuration", _AH.format(2, _FD) + "cpu_s", _cpu_wall),
+        ("peer's (0.250 against 0.238 s, 0.594 against 0.590 s)", _AH.format(1, _A1) + "cpu_s", _cpu_wall),
+        ("peer's (0.250 against 0.238 s, 0.594 against 0.590 s)", _AH.format(2, _A1) + "cpu_s", _cpu_wall),
+        ("against 5.9 s over 1 s)", _AH.format(1, "reverse") + "first_call_s", lambda v: f"{v:.1f}"),
+        ("takes less than reverse mode's (3.6", _AH.format(1, _A1) + "first_call_s", lambda v: f"{v:.1f}"),
     ]
 ]
 
 TUNE_T = "docs/tune_timing.json"
-_TR, _TA = "settings.reverse mode (the default).", "settings.continuous adjoint (--gradient adjoint)."
+_TR, _TA = "settings.reverse mode (--gradient reverse).", "settings.continuous adjoint (--gradient adjoint, the default)."
+_TROW_R = "| reverse mode (`--gradient reverse`) | 65.3 | 77.4 | 50.2, 60.9 | 0.20542 |"
+_TROW_A = "| continuous adjoint (`--gradient adjoint`, the default) | 26.5 | 37.1 | 18.3, 15.8 | 0.20542 |"
 QUOTES += [
     ("docs/benchmarks.md", text, TUNE_T, key, fmt) for text, key, fmt in [
-        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "median_wall_s", lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "median_cpu_s", lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "runs.0.tune_wall_time_s",
+        *[(row, pre + key, fmt) for row, pre in ((_TROW_R, _TR), (_TROW_A, _TA)) for key, fmt in [
+            ("median_wall_s", lambda v: f"{v:.1f}"), ("median_cpu_s", lambda v: f"{v:.1f}"),
+            ("runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"), ("runs.1.tune_wall_time_s", lambda v: f"{v:.1f}"),
+            ("runs.0.cost_history.15", lambda v: f"{v:.5f}"), ("runs.1.cost_history.15", lambda v: f"{v:.5f}")]],
+        ("Medians of 2 rounds, the two in turn (load average 0.4 at", "machine.load_average_1_5_15_min_at_start.0",
          lambda v: f"{v:.1f}"),
-        ("| reverse mode (the default) | 85.7 | 100.4 | 74.6 | 0.20542 |", _TR + "runs.0.cost_history.15",
-         lambda v: f"{v:.5f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "median_wall_s",
-         lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "median_cpu_s",
-         lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "runs.0.tune_wall_time_s",
-         lambda v: f"{v:.1f}"),
-        ("| continuous adjoint (`--gradient adjoint`) | 37.1 | 55.0 | 25.2 | 0.20542 |", _TA + "runs.0.cost_history.15",
-         lambda v: f"{v:.5f}"),
-        ("One round, the two in turn (load average 1.1 at", "machine.load_average_1_5_15_min_at_start.0",
-         lambda v: f"{v:.1f}"),
-        ("command takes 2.3x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
+        ("command takes 2.5x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
         ("within 4.0e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
         ("tuned gains within 5.0e-05", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
     ]
@@ -891,24 +894,54 @@ QUOTES += _first_call_table(FCC, _CROWS, [p.format(m) + "{kind}.first_call_s" fo
 
 # docs/benchmarks.md, `ehsjax tune` with the cache, against docs/tune_timing_cache.json
 TTC = "docs/tune_timing_cache.json"
-_TREV, _TADJ = "settings.reverse mode (the default), {} cache.", "settings.continuous adjoint (--gradient adjoint), {} cache."
+_TREV, _TADJ = ("settings.reverse mode (--gradient reverse), {} cache.",
+                "settings.continuous adjoint (--gradient adjoint, the default), {} cache.")
+_TC_R = "| reverse mode (`--gradient reverse`) | 52.2 | 42.9 | 0.82 | 61.7 | 50.6 |"
+_TC_A = "| continuous adjoint (`--gradient adjoint`, the default) | 24.0 | 18.0 | 0.75 | 33.9 | 25.2 |"
 QUOTES += [
     ("docs/benchmarks.md", row, TTC, prefix.format(mode) + f"median_{what}_s", lambda v: f"{v:.1f}")
-    for row, prefix in [("| reverse mode (the default) | 103.8 | 91.5 | 0.88 | 122.8 | 112.0 |", _TREV),
-                        ("| continuous adjoint (`--gradient adjoint`) | 41.6 | 39.4 | 0.95 | 61.4 | 59.2 |", _TADJ)]
+    for row, prefix in [(_TC_R, _TREV), (_TC_A, _TADJ)]
     for mode in ("cold", "warm") for what in ("wall", "cpu")
 ] + [
-    ("docs/benchmarks.md", "| reverse mode (the default) | 103.8 | 91.5 | 0.88 |", TTC,
-     "warm_over_cold_wall.reverse mode (the default)", lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", "| continuous adjoint (`--gradient adjoint`) | 41.6 | 39.4 | 0.95 |", TTC,
-     "warm_over_cold_wall.continuous adjoint (--gradient adjoint)", lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", "docs/tune_timing_cache.json`, load average 0.9 at", TTC,
+    ("docs/benchmarks.md", _TC_R, TTC, "warm_over_cold_wall.reverse mode (--gradient reverse)", lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", _TC_A, TTC, "warm_over_cold_wall.continuous adjoint (--gradient adjoint, the default)",
+     lambda v: f"{v:.2f}"),
+    ("docs/benchmarks.md", "docs/tune_timing_cache.json`, load average 0.4 at", TTC,
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "there, 97.7 and 109.9 s cold here", TTC, _TREV.format("cold") + "runs.0.wall_s",
-     lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "there, 97.7 and 109.9 s cold here", TTC, _TREV.format("cold") + "runs.1.wall_s",
-     lambda v: f"{v:.1f}"),
 ]
+
+# docs/benchmarks.md, "Every peer in one run": the run before the current one, and the adjoint's rows
+CLC_EARLIER = "docs/closed_loop_cost_earlier.json"
+_ADJ_ROW = "ehsjax gradient in 7 gains, continuous adjoint"
+QUOTES += [
+    ("docs/benchmarks.md", text, f, key, fmt) for text, f, key, fmt in [
+        ("[`closed_loop_cost_earlier.json`](closed_loop_cost_earlier.json) (load 0.3 at", CLC_EARLIER,
+         "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+        ("slower machine of the same kind (the compiled peer 0.0479 CPU s over 1 s", CLC_EARLIER,
+         f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
+        ("there, 0.0341 here)", CLC, f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
+        *[(text, CLC_EARLIER, f"table.{i}.ratios.{key}", fmt) for i in (0, 1) for text, key, fmt in [
+            ("there the batch was 0.871x (1 s) and 0.784x (2 s) the compiled",
+             "batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
+            ("peer and 62.7x and 53.9x scipy", "scipy_over_batched_per_config_cpu", lambda v: f"{v:.1f}"),
+            ("and 0.953x and 1.51x the compiled peer at",
+             "matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core",
+             lambda v: f"{v:.3g}")]],
+        *[(text, CLC, f"table.{i}.ratios.{key}", lambda v: f"{v:.2f}") for i in (0, 1) for text, key in [
+            ("`tune`'s default gradient, costs 1.65x (1 s) and 1.55x (2 s) a forward run",
+             "adjoint_gradient_over_forward_cpu"),
+            ("and the compiled peer's finite differences cost 1.04x and 1.06x as much on one",
+             "compiled_fd_gradient_over_ehsjax_adjoint_gradient_cpu"),
+            ("vmapped over 4 starts, 1.11x and 1.12x as much per start as the adjoint",
+             "compiled_fd_gradient_over_ehsjax_batched_adjoint_gradient_per_start_cpu")]],
+        ("(0.243 against 0.269 s over 1 s)", CLC, f"table.0.rows.{_ADJ_ROW}, 4 starts vmapped (per start).cpu_s",
+         lambda v: f"{v:.3f}"),
+        ("(0.243 against 0.269 s over 1 s)", CLC,
+         "table.0.rows.compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves).cpu_s",
+         lambda v: f"{v:.3f}"),
+    ]
+]
+
 
 def _value(kept: str, key: str):
     path = ROOT / kept

@@ -44,8 +44,9 @@ class ExponentialAdjoint(eqx.Module):
     """Gradient of a rollout's metric-grid samples by the loop's continuous adjoint,
     solved backwards by exponential steps of at most `dt` seconds between the samples,
     each with the Jacobians averaged over its two Gauss points
-    (see [Benchmarks](benchmarks.md#the-loops-continuous-adjoint)). Pass it as `adjoint=` to
-    [`tune`][ehsjax.tune] or to `ehsjax.lowlevel.rollout_terms`.
+    (see [Benchmarks](benchmarks.md#the-loops-continuous-adjoint)). [`tune`][ehsjax.tune]'s
+    default gradient; pass it as `adjoint=` to `tune` (another `dt` or `block`) or to
+    `ehsjax.lowlevel.rollout_terms`.
 
     - `dt`: the longest adjoint step [s] (default 2.5e-4; the error of the gradient
       falls as `dt^2`).

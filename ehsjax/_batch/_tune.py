@@ -1,7 +1,8 @@
 """Gradient-based gain tuning through the simulated closed loop, against (72).
 
 The paper tunes by hand (the recipe after (72)); here an optimiser does it:
-gradients of a rollout cost flow through diffrax (recursive checkpointing), the box
+gradients of a rollout cost come from the loop's continuous adjoint along the diffrax
+solve (`ExponentialAdjoint`, the default) or from reverse mode through it, the box
 conditions of (72) are kept by reparametrisation, the observer condition is a
 measured penalty, several initial guesses are tuned at once with `vmap`.
 """
@@ -189,12 +190,15 @@ def tune(
     continuous rollout.
 
     `adjoint`: how the gradient of the continuous rollout is computed. The default
-    (None, `diffrax.RecursiveCheckpointAdjoint()`) differentiates through the solver's
-    steps in reverse mode: the exact gradient of the computed rollout, about 7x a forward
-    run. An [`ExponentialAdjoint`][ehsjax.ExponentialAdjoint] solves the loop's
-    continuous adjoint backwards along the forward solve instead, in about 2x a forward
-    run, to an accuracy that depends on the loop (measured on the benchmarks page); any
-    other diffrax adjoint is passed to the solve. It does not apply to `sampled`.
+    (None: `ExponentialAdjoint()`) solves the loop's continuous adjoint backwards along
+    the forward solve ([`ExponentialAdjoint`][ehsjax.ExponentialAdjoint]), in about 1.5x a
+    forward run; it approximates the loop's gradient, to an accuracy that depends on the
+    loop (within about 1e-4 of the largest sensitivity over steady windows of 1 s and
+    more, up to about 0.5 % where a signal crosses a saturation or switch inside an
+    adjoint step; measured on the benchmarks page). `diffrax.RecursiveCheckpointAdjoint()`
+    differentiates through the solver's steps in reverse mode instead: the exact gradient
+    of the computed rollout, about 6x a forward run; any other diffrax adjoint is passed
+    to the solve. It does not apply to `sampled` (reverse mode through the sample scan).
 
     **Returns:** a [`TuneResult`][] with the gains, the history (cost, steady RMS
     error, observer-margin ceiling, rejections and non-finite gradients of finite
@@ -260,6 +264,8 @@ def _checked_problem(plant, controller, params, reference, t1, *, steps, starts,
     learning_rate = check_real("learning_rate", learning_rate, lo=0.0, lo_open=True)
     weights = check_weights(weights)
     adjoint = check_adjoint(adjoint)
+    if adjoint is None and sampled is None:
+        adjoint = ExponentialAdjoint()
     names = default_tune_params(controller) if params is None else params
     gains = tuned_gains(plant, controller, names)
     check_loop(plant, controller, reference)

@@ -7,6 +7,7 @@ import math
 import sys
 from dataclasses import dataclass
 
+import diffrax
 import numpy as np
 
 from ..._batch._generalise import evaluate_generalisation
@@ -60,10 +61,10 @@ def add_arguments(p):
     p.add_argument("--w-margin", type=float, default=1.0, help="weight of the margin term (CostWeights.margin)")
     p.add_argument("--tracking-term", default="ise", choices=("ise", "iae", "itae"),
                    help="tracking term of the cost over the steady window (CostWeights.tracking_term)")
-    p.add_argument("--gradient", default="reverse", choices=("reverse", "adjoint"),
-                   help="reverse: reverse mode through the solver's steps (exact for the computed rollout); "
-                        "adjoint: the loop's continuous adjoint (ehsjax.ExponentialAdjoint, about 3x faster, "
-                        "approximate)")
+    p.add_argument("--gradient", default="adjoint", choices=("adjoint", "reverse"),
+                   help="adjoint (default): the loop's continuous adjoint (ehsjax.ExponentialAdjoint, about 1.5x a "
+                        "forward run, approximate); reverse: reverse mode through the solver's steps (exact for the "
+                        "computed rollout, about 6x a forward run)")
     p.add_argument("--adjoint-dt", type=float, default=None,
                    help="longest step of --gradient adjoint [s] (default 2.5e-4)")
     p.add_argument("--no-evaluate", action="store_true", help="skip the held-out / perturbed-plant table")
@@ -107,7 +108,7 @@ class TuneRequest:
     weights: CostWeights
     evaluate: bool
     perturbed: tuple[str, ...] | None
-    adjoint: ExponentialAdjoint | None
+    adjoint: ExponentialAdjoint | diffrax.RecursiveCheckpointAdjoint
     evaluate_options: Options
     out: str
     plot: str | None
@@ -160,12 +161,13 @@ def tune_request(args) -> TuneRequest:
                        evaluate, perturbed, _adjoint(args), options_from(args), args.out, args.plot, bool(args.quiet))
 
 
-def _adjoint(args) -> ExponentialAdjoint | None:
-    """The gradient of `--gradient` / `--adjoint-dt` (None: reverse mode)."""
+def _adjoint(args) -> ExponentialAdjoint | diffrax.RecursiveCheckpointAdjoint:
+    """The gradient of `--gradient` / `--adjoint-dt`."""
     if args.gradient == "reverse":
         if args.adjoint_dt is not None:
-            raise CLIError("--adjoint-dt sets the step of --gradient adjoint; drop it or add --gradient adjoint")
-        return None
+            raise CLIError("--adjoint-dt sets the step of --gradient adjoint (the default); drop it or drop "
+                           "--gradient reverse")
+        return diffrax.RecursiveCheckpointAdjoint()
     try:
         return ExponentialAdjoint() if args.adjoint_dt is None else ExponentialAdjoint(args.adjoint_dt)
     except ValueError:
