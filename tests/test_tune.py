@@ -131,8 +131,8 @@ def test_tune_lowers_the_cost_and_keeps_constraints():
 # filter of step 2 is saturated (chi_1 = vlimit_2 exactly, at rest). Without the step
 # cap of `Solver.stability_fraction` that step is beyond Dopri8's stability limit for
 # the filter's -1/tau = -1e4 1/s mode: the solution is unaffected (the mode is exactly
-# at rest) but the adjoint of the mode grows by |R(h lambda)| > 1 per step, overflows,
-# and 0 * inf makes all seven gradients NaN.
+# at rest) but the adjoint of the mode grows by |R(h lambda)| > 1 per step; where it
+# overflows (with some CPUs' kernels), 0 * inf makes all seven gradients NaN.
 SATURATED_POINT = (523.06, 1483.96, 2854.47, 45.670, 22.860, 2417.23, 20728.81)
 
 
@@ -163,29 +163,32 @@ def test_gradient_finite_where_a_saturated_filter_sits_at_rest():
     assert np.all(np.isfinite(np.asarray(g))), g
 
 
-_UNCAPPED_GRADIENT = """
-import json, sys
-sys.path.insert(0, sys.argv[1])
-import jax, jax.numpy as jnp, numpy as np
-import ehsjax as ej
-from ehsjax._batch._tune import TUNE_OPTIONS
-from test_tune import SATURATED_POINT, _tuning_cost
-s = TUNE_OPTIONS.solver
-uncapped = ej.Options(solver=ej.Solver(s.method, dt=s.dt, rtol=s.rtol, atol=s.atol, stability_fraction=None),
-                      bounds=TUNE_OPTIONS.bounds, metric_dt=TUNE_OPTIONS.metric_dt)
-(val, ok), g = jax.jit(jax.value_and_grad(_tuning_cost(uncapped), has_aux=True))(jnp.log(jnp.asarray(SATURATED_POINT)))
-print(json.dumps({"ok": bool(ok), "value": float(val), "finite": np.isfinite(np.asarray(g)).tolist()}))
-"""
+def _step_sizes(stability_fraction):
+    """The accepted steps of the loop at `SATURATED_POINT` over 0.5 s, with tune's solver."""
+    import diffrax
+
+    from ehsjax._batch._params import configure
+    from ehsjax._batch._tune import DEFAULT_PARAMS, TUNE_OPTIONS
+    from ehsjax._loop._continuous import solve_loop
+
+    plant = ej.ehs_preset("paper")
+    c = make_controller("proposed-revised", plant)
+    p, c = configure(plant, c, tuple(resolve(plant, c, list(DEFAULT_PARAMS))), jnp.asarray(SATURATED_POINT))
+    s = TUNE_OPTIONS.solver
+    options = ej.Options(solver=ej.Solver(s.method, dt=s.dt, rtol=s.rtol, atol=s.atol,
+                                          stability_fraction=stability_fraction),
+                         bounds=TUNE_OPTIONS.bounds, metric_dt=TUNE_OPTIONS.metric_dt)
+
+    def subs(error_and_u, state):
+        return [diffrax.SubSaveAt(steps=True, fn=lambda t, z, args: t)]
+
+    sol = jax.jit(lambda: solve_loop(p, c, ej.paper_reference(), 0.5, subs, options)[0])()
+    t = np.asarray(sol.ts[0])
+    return np.diff(np.concatenate([[0.0], t[np.isfinite(t)]]))
 
 
 @pytest.mark.slow
-def test_saturated_point_gradient_matches_fd_and_fails_without_the_cap():
-    import json
-    import os
-    import subprocess
-    import sys
-    from pathlib import Path
-
+def test_saturated_point_gradient_matches_fd_and_steps_beyond_stability_without_the_cap():
     f = _tuning_cost(None)
     lv = jnp.log(jnp.asarray(SATURATED_POINT))
     g = np.asarray(jax.jit(jax.grad(lambda x: f(x)[0]))(lv))
@@ -196,18 +199,18 @@ def test_saturated_point_gradient_matches_fd_and_fails_without_the_cap():
     # d log(cost) / d log(gain): the large ones (1e-2..0.27) to 1e-3, all to the FD noise.
     np.testing.assert_allclose(g, fd, rtol=1e-3, atol=2e-6)
     assert np.max(np.abs(g)) > 0.1
-    # The mechanism: without the cap the same finite rollout has an all-NaN gradient. The
-    # adjoint of the filter mode at rest starts from rounding, so whether it overflows depends
-    # on the kernels: it does with XLA's default (MLIR) CPU emitters, run here in a fresh
-    # process; with the LLVM IR emitters `import ehsjax` selects, this point's uncapped
-    # gradient happens to stay finite, and the cap is what makes it so by construction.
-    env = {**os.environ, "XLA_FLAGS": "--xla_cpu_use_fusion_emitters=true"}
-    proc = subprocess.run([sys.executable, "-c", _UNCAPPED_GRADIENT, str(Path(__file__).parent)], env=env,
-                          capture_output=True, text=True, timeout=900)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    out = json.loads(proc.stdout.strip().splitlines()[-1])
-    assert out["ok"] and np.isfinite(out["value"])
-    assert not any(out["finite"])
+    # The mechanism: without the cap the error control takes steps beyond Dopri8's
+    # real-axis stability limit for the command filters' -1/tau = -1e4 1/s mode (the
+    # mode at rest, so the solution is unaffected), where its adjoint grows by
+    # |R(h lambda)| > 1 per step. Whether that growth, seeded by rounding, overflows
+    # depends on the CPU's kernels (it made every gradient NaN with XLA's MLIR emitters
+    # on an earlier machine); the cap keeps every step inside the limit by construction.
+    from ehsjax._loop._options import REAL_STABILITY_BOUNDARY
+
+    limit = REAL_STABILITY_BOUNDARY["dopri8"] / 1e4
+    capped, uncapped = _step_sizes(0.9), _step_sizes(None)
+    assert np.max(capped) <= 0.9 * limit * (1 + 1e-9)
+    assert np.mean(uncapped > limit) > 0.1, np.mean(uncapped > limit)
 
 
 @pytest.mark.slow
