@@ -771,38 +771,29 @@ def summary_ratios(tab):
     out = {"note": "CPU-second ratios within this one run; batched ehsjax uses every core it finds (its CPU "
                    "seconds are summed over them), the peers one core each. Per machine of P cores the "
                    "peers' throughput is P times one process's."}
-    cores = os.cpu_count() or 1
-    out["cores"] = cores
-    if batch and batch_d:
-        out["sweep_with_diffrax_dopri8_over_default_per_config_cpu"] = batch_d["cpu_s"] / batch["cpu_s"]
-    if single and single_d:
-        out["simulate_with_diffrax_dopri8_over_default_cpu"] = single_d["cpu_s"] / single["cpu_s"]
-    if batch and sp:
-        out["scipy_over_batched_per_config_cpu"] = sp["cpu_s"] / batch["cpu_s"]
-    if batch and cp:
-        out["compiled_over_batched_per_config_cpu"] = cp["cpu_s"] / batch["cpu_s"]
-        out["batched_throughput_per_machine_over_compiled_one_process_per_core"] = (
-            (cores / batch["cpu_s"]) / (cores / cp["cpu_s"]))
-    if single and cp:
-        out["single_over_compiled_cpu"] = single["cpu_s"] / cp["cpu_s"]
-    if rev and fwd:
-        out["reverse_gradient_over_forward_cpu"] = rev["cpu_s"] / fwd["cpu_s"]
-    if fwm and fwd:
-        out["forward_mode_gradient_over_forward_cpu"] = fwm["cpu_s"] / fwd["cpu_s"]
-    if rev and cfd:
-        out["compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu"] = cfd["cpu_s"] / rev["cpu_s"]
+    out["cores"] = os.cpu_count() or 1
     adj, adj_b = get("ehsjax gradient in 7 gains, continuous adjoint (Exp"), \
         get("ehsjax gradient in 7 gains, continuous adjoint, ")
-    if adj and fwd:
-        out["adjoint_gradient_over_forward_cpu"] = adj["cpu_s"] / fwd["cpu_s"]
-    if adj and cfd:
-        out["compiled_fd_gradient_over_ehsjax_adjoint_gradient_cpu"] = cfd["cpu_s"] / adj["cpu_s"]
-    if adj_b and cfd:
-        out["compiled_fd_gradient_over_ehsjax_batched_adjoint_gradient_per_start_cpu"] = cfd["cpu_s"] / adj_b["cpu_s"]
     mb, mc = get("matched accuracy: ehsjax sweep"), get("matched accuracy: compiled peer, ")
-    if mb and mc:
-        out["matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core"] = (
-            mc["cpu_s"] / mb["cpu_s"])
+    # Each ratio: its key, the row divided and the row it is divided by (CPU seconds). The
+    # throughput per machine is the peer's CPU over the batch's: with one peer process per
+    # core and the batch over every core, both use the same cores.
+    for key, num, den in [
+            ("sweep_with_diffrax_dopri8_over_default_per_config_cpu", batch_d, batch),
+            ("simulate_with_diffrax_dopri8_over_default_cpu", single_d, single),
+            ("scipy_over_batched_per_config_cpu", sp, batch),
+            ("compiled_over_batched_per_config_cpu", cp, batch),
+            ("batched_throughput_per_machine_over_compiled_one_process_per_core", cp, batch),
+            ("single_over_compiled_cpu", single, cp),
+            ("reverse_gradient_over_forward_cpu", rev, fwd),
+            ("forward_mode_gradient_over_forward_cpu", fwm, fwd),
+            ("compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu", cfd, rev),
+            ("adjoint_gradient_over_forward_cpu", adj, fwd),
+            ("compiled_fd_gradient_over_ehsjax_adjoint_gradient_cpu", cfd, adj),
+            ("compiled_fd_gradient_over_ehsjax_batched_adjoint_gradient_per_start_cpu", cfd, adj_b),
+            ("matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core", mc, mb)]:
+        if num and den:
+            out[key] = num["cpu_s"] / den["cpu_s"]
     return out
 
 
