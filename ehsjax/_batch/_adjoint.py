@@ -16,8 +16,8 @@ sample is added to `lambda` as a jump where the sample was taken. The gradient i
 
 The Jacobians at the Gauss points and the exponentials of the intervals are computed as
 one batch per block of `block` intervals, the blocks in sequence from the end, so that
-the backward pass's memory does not grow with the horizon; within a block only the
-matrix-vector products run in sequence. The answer
+their memory does not grow with the horizon; within a block only the matrix-vector
+products run in sequence. The answer
 approximates the exact gradient of the loop, not the gradient of the solver's
 arithmetic: its error falls with `dt` (where the Jacobians vary smoothly, as its square)
 and is checked against central differences and reverse mode in the tests.
@@ -51,8 +51,9 @@ class ExponentialAdjoint(eqx.Module):
     - `dt`: the longest adjoint step [s] (default 2.5e-4; the error of the gradient
       falls as `dt^2`).
     - `block`: how many adjoint steps have their Jacobians and exponentials computed at
-      once in the backward pass (default 64). The backward pass's memory grows with it,
-      not with the horizon; the gradient does not depend on it.
+      once in the backward pass (default 64). Their memory grows with it, not with the
+      horizon (the states kept at the Gauss points still do); the gradient does not
+      depend on it.
     """
 
     dt: float = 2.5e-4
