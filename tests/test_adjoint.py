@@ -216,7 +216,8 @@ def test_bad_adjoint_and_traced_sample_times_are_refused():
 
 def test_tune_records_how_its_gradient_was_obtained():
     plant = ej.ehs_preset("paper")
-    res = tune(plant, ej.PID(), ["Kp", "Ki"], t1=0.2, steps=2, learning_rate=0.1, adjoint=ADJ)
+    res = tune(plant, ej.PID(), ["Kp", "Ki"], t1=0.2, steps=2, learning_rate=0.1)  # the default: ADJ
+    assert res.meta["gradient"] == ADJ.describe()
     assert "continuous adjoint" in res.meta["gradient"] and "0.00025 s" in res.meta["gradient"]
     res_rev = tune(plant, ej.PID(), ["Kp", "Ki"], t1=0.2, steps=2, learning_rate=0.1,
                    adjoint=diffrax.RecursiveCheckpointAdjoint(checkpoints=50))

@@ -920,6 +920,10 @@ QUOTES += [
         ("slower machine of the same kind (the compiled peer 0.0479 CPU s over 1 s", CLC_EARLIER,
          f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
         ("there, 0.0341 here)", CLC, f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
+        ("sweep against the compiled peer, 0.784x to 1.077x)", CLC_EARLIER,
+         "table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
+        ("sweep against the compiled peer, 0.784x to 1.077x)", CLC,
+         "table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
         *[(text, CLC_EARLIER, f"table.{i}.ratios.{key}", fmt) for i in (0, 1) for text, key, fmt in [
             ("there the batch was 0.871x (1 s) and 0.784x (2 s) the compiled",
              "batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
