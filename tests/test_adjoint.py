@@ -14,7 +14,7 @@ from helpers import tuning_cost
 import ehsjax as ej
 from ehsjax._batch._tune import TUNE_OPTIONS, tune
 from ehsjax._designs import make_controller
-from ehsjax._batch._adjoint import _expm, _nodes
+from ehsjax._batch._adjoint import _balancing, _expm, _nodes
 
 ADJ = ej.ExponentialAdjoint()
 GRAD_OPTIONS = ej.Options(solver=ej.Solver("dopri8", dt=1e-7, rtol=1e-11, atol=1e-11), bounds=ej.Bounds(enabled=False))
@@ -150,6 +150,31 @@ def test_matrix_exponential_is_scipys():
         np.testing.assert_allclose(e[i], want[:n, :n], rtol=1e-9, atol=tol)
         np.testing.assert_allclose(f[i], want[n:, :n], rtol=1e-9, atol=tol)
         np.testing.assert_allclose(want[:n, n:], 0.0, atol=0)
+
+
+def test_badly_scaled_exponential_is_balanced_and_scipys():
+    """A batch similar to well-scaled matrices by a diagonal spanning 1e-5..1e5 (as the
+    loop's Jacobians in the scaled state are): `_balancing` undoes most of the scaling
+    (1-norm back within 4x of the well-scaled one's, from ~1e5x), and the exponential
+    still equals scipy's."""
+    rng = np.random.default_rng(5)
+    n, k = 8, 3
+    well = rng.normal(size=(4, n, n)) * 0.5 - 2.0 * np.eye(n)
+    scale = 10.0 ** np.linspace(-5, 5, n)
+    ms = well * scale[None, None, :] / scale[None, :, None]
+    cs = rng.normal(size=(4, k, n)) * scale[None, None, :] * 1e-3
+    norm = lambda a: np.max(np.sum(np.abs(a), axis=-2))  # noqa: E731
+    d = np.asarray(_balancing(jnp.asarray(ms)))
+    balanced = ms * d[None, None, :] / d[None, :, None]
+    assert norm(ms) > 1e4 * norm(well)
+    assert norm(balanced) < 4.0 * norm(well)
+    e, f = (np.asarray(x) for x in _expm(jnp.asarray(ms), jnp.asarray(cs)))
+    for i in range(4):
+        g = np.zeros((n + k, n + k))
+        g[:n, :n], g[n:, :n] = ms[i], cs[i]
+        want = scipy.linalg.expm(g)
+        np.testing.assert_allclose(e[i], want[:n, :n], rtol=1e-8, atol=1e-13 * np.max(np.abs(want[:n, :n])))
+        np.testing.assert_allclose(f[i], want[n:, :n], rtol=1e-8, atol=1e-13 * np.max(np.abs(want[n:, :n])))
 
 
 def test_node_grid_holds_every_sample_and_no_longer_step():

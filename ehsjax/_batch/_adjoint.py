@@ -94,11 +94,40 @@ def _nodes(ts, dt: float):
     return nodes, gauss, idx
 
 
+def _balancing(m, sweeps: int = 8):
+    """A diagonal `d` (powers of 2, so that scaling by it is exact) shared by the batch
+    `m` (K, n, n), such that `m_ij d_j / d_i` has about equal off-diagonal row and column
+    sums in `max_K |m|`: Osborne's balancing, all indices updated at once in each sweep.
+    The loop's Jacobians in the scaled state are far from balanced (1-norm ~3e4 times
+    their spectral radius); balanced, their exponentials need fewer squarings (17 -> 4 for
+    `proposed-revised`)."""
+    n = m.shape[-1]
+    a0 = jnp.max(jnp.abs(m), axis=0) * (1.0 - jnp.eye(n, dtype=m.dtype))
+    log_d = jnp.zeros(n, m.dtype)
+    for _ in range(sweeps):
+        d = 2.0 ** log_d
+        a = a0 * d[None, :] / d[:, None]
+        col, row = jnp.sum(a, axis=0), jnp.sum(a, axis=1)
+        ok = (col > 0) & (row > 0)
+        step = jnp.round(0.5 * jnp.log2(jnp.where(ok, row, 1.0) / jnp.where(ok, col, 1.0)))
+        log_d = log_d + jnp.where(ok & jnp.isfinite(step), step, 0.0)
+    return 2.0 ** log_d
+
+
 def _expm(m, c):
     """`exp([[m, 0], [c, 0]]) = [[e, 0], [f, I]]` for batches `m` (K, n, n) and `c` (K, k, n):
-    `(e, f)`. Degree-12 Taylor polynomials of `m` (Paterson-Stockmeyer) for `e = exp(m)` and
-    `phi = (exp(m) - I) / m`, `f = c phi`, on the matrices scaled to 1-norm <= 1, then
-    squared back (`[[e, 0], [f, I]]^2 = [[e^2, 0], [f e + f, I]]`), each as often as it needs."""
+    `(e, f)`. The augmented matrix is first balanced by the similarity `diag(1/d, g)`
+    (`_balancing`'s `d` for `m`, `g` scaling each row of `c` to about `1/n`), then scaled
+    to 1-norm <= 1; there a degree-12 Taylor polynomial (Paterson-Stockmeyer) gives
+    `phi = (exp(m) - I) / m`, with `e = I + m phi` and `f = c phi`, which are then squared
+    back (`[[e, 0], [f, I]]^2 = [[e^2, 0], [f e + f, I]]`), each as often as it needs,
+    and the balancing undone."""
+    d = _balancing(m)
+    m = m * d[None, None, :] / d[None, :, None]
+    c = c * d[None, None, :]
+    big = jnp.max(jnp.abs(c), axis=(0, 2))
+    g = jnp.where(big > 0, 2.0 ** -jnp.round(jnp.log2(jnp.where(big > 0, big, 1.0) * m.shape[-1])), 1.0)
+    c = c * g[None, :, None]
     norm = jnp.maximum(jnp.max(jnp.sum(jnp.abs(m), axis=-2), axis=-1), jnp.max(jnp.sum(jnp.abs(c), axis=-2), axis=-1))
     squarings = jnp.maximum(0.0, jnp.ceil(jnp.log2(jnp.maximum(norm, 1e-300))))
     squarings = jnp.where(jnp.isfinite(squarings), squarings, 0.0)
@@ -108,15 +137,13 @@ def _expm(m, c):
     m2 = m @ m
     m3 = m2 @ m
     m4 = m2 @ m2
+    coef = [1.0 / math.factorial(j + 1) for j in range(13)]
 
-    def poly(coef):
-        def block(k):
-            return coef[k] * eye + coef[k + 1] * m + coef[k + 2] * m2 + coef[k + 3] * m3
+    def block(k):
+        return coef[k] * eye + coef[k + 1] * m + coef[k + 2] * m2 + coef[k + 3] * m3
 
-        return block(0) + m4 @ (block(4) + m4 @ (block(8) + coef[12] * m4))
-
-    e = poly([1.0 / math.factorial(j) for j in range(13)])
-    f = c @ poly([1.0 / math.factorial(j + 1) for j in range(13)])
+    phi = block(0) + m4 @ (block(4) + m4 @ (block(8) + coef[12] * m4))
+    e, f = eye + m @ phi, c @ phi
 
     def square(carry):
         i, e, f = carry
@@ -124,7 +151,7 @@ def _expm(m, c):
         return i + 1.0, jnp.where(on, e @ e, e), jnp.where(on, f @ e + f, f)
 
     _, e, f = jax.lax.while_loop(lambda carry: carry[0] < jnp.max(squarings), square, (0.0, e, f))
-    return e, f
+    return e * d[None, :, None] / d[None, None, :], f / g[None, :, None] / d[None, None, :]
 
 
 def adjoint_rollout(plant, controller, addresses, values, reference, t1, ts, options: Options,
