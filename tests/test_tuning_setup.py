@@ -3,6 +3,7 @@ constraints, the rejected-step back-off and the stop on non-finite gains."""
 
 import math
 
+import diffrax
 import equinox as eqx
 import jax.numpy as jnp
 import numpy as np
@@ -94,7 +95,8 @@ def test_tune_robust_backs_off_after_a_failed_step(monkeypatch):
     monkeypatch.setattr(_robust_tune, "rollout", fails_when_moved)
     eqx.clear_caches()  # tune_robust's compiled programs are kept from call to call; trace the patched rollout
     plant = ej.make_plant("ehs", "paper")
-    r = ej.tune_robust(plant, ej.PID(), SPEC, ("Kp",), train_samples=1, steps=2, t1=0.05, certify_samples=0)
+    r = ej.tune_robust(plant, ej.PID(), SPEC, ("Kp",), train_samples=1, steps=2, t1=0.05, certify_samples=0,
+                       adjoint=diffrax.RecursiveCheckpointAdjoint())  # through the patched `rollout`
     logk = np.log(r.history["params"][:, 0])
     assert r.history["rejected"].tolist() == [False, True, True]
     assert logk[1] != logk[0]

@@ -37,12 +37,13 @@ from .._loop._continuous import rollout
 from .._loop._options import DEFAULT_OPTIONS, Options, check_horizon, metric_grid
 from .._loop._state import check_loop
 from .._plant._base import plant_reference, plant_units
+from ._adjoint import ExponentialAdjoint, adjoint_rollout, describe_adjoint
 from ._box import box_addresses, parameter_box
 from ._falsify import surrogate_margins
 from ._params import configure, random_samples
 from ._scenario import scenario_certificate
 from ._spec import Spec
-from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, check_weights
+from ._tune import DEFAULT_PARAMS, TUNE_OPTIONS, CostWeights, _raw_terms, check_adjoint, check_weights
 from ._tuning_setup import (
     TunedGains,
     describe_optimiser,
@@ -154,7 +155,8 @@ def tune_robust(plant, controller, spec: Spec, params=DEFAULT_PARAMS, *, train_s
                 weights: CostWeights = CostWeights(), spec_weight: float = 10.0, spec_target: float = 0.1,
                 reference=None, t1: float = 2.0, options: Options = TUNE_OPTIONS, certify_samples: int | None = 32,
                 certify_seed: int | None = None, epsilon: float = 0.01, beta: float = 1e-3,
-                certify_options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, log=None) -> RobustTuneResult:
+                certify_options: Options = DEFAULT_OPTIONS, chunk_size: int = 64, adjoint=None,
+                log=None) -> RobustTuneResult:
     """Tune `params` of `controller` against a training set of plants and `spec`.
 
     **Arguments:**
@@ -176,6 +178,10 @@ def tune_robust(plant, controller, spec: Spec, params=DEFAULT_PARAMS, *, train_s
     - `certify_samples`, `certify_seed` (default `seed + 1000`, must differ from
       `seed`), `epsilon`, `beta`, `certify_options`: the scenario certificates on
       fresh plants for the initial and the tuned gains (`certify_samples=0`: none).
+    - `adjoint`: how each training plant's rollout is differentiated, as in
+      `ehsjax.tune` (default `ExponentialAdjoint()`, the loop's continuous adjoint in
+      the tuned gains only; `diffrax.RecursiveCheckpointAdjoint()` for reverse mode
+      through the solver).
 
     **Returns:** a [`RobustTuneResult`][ehsjax.RobustTuneResult].
     """
@@ -183,7 +189,7 @@ def tune_robust(plant, controller, spec: Spec, params=DEFAULT_PARAMS, *, train_s
         train_samples=train_samples, plant_params=plant_params, spread=spread, box=box, seed=seed,
         aggregate=aggregate, temperature=temperature, steps=steps, learning_rate=learning_rate, weights=weights,
         spec_weight=spec_weight, spec_target=spec_target, certify_samples=certify_samples,
-        certify_seed=certify_seed, epsilon=epsilon, beta=beta, chunk_size=chunk_size))
+        certify_seed=certify_seed, epsilon=epsilon, beta=beta, chunk_size=chunk_size, adjoint=adjoint))
     step, norms = _training_cost(pb)
     return _certified(pb, norms, *_descend(pb, step, log))
 
@@ -228,6 +234,9 @@ def _checked_problem(plant, controller, spec, params, reference, t1, options, ce
         s[name] = check_real(name, s[name], lo=0.0, lo_open=True)
     s["spec_target"] = check_real("spec_target", s["spec_target"], lo=0.0, hi=1.0, hi_open=True)
     check_weights(s["weights"])
+    s["adjoint"] = check_adjoint(s["adjoint"])
+    if s["adjoint"] is None:
+        s["adjoint"] = ExponentialAdjoint()
     gains = tuned_gains(plant, controller, params)
     train_box = parameter_box(plant, s["spread"], s["plant_params"], s["box"])
     p_addr = box_addresses(plant, controller, train_box)
@@ -259,14 +268,19 @@ class _TrainingLoop(NamedTuple):
     spec_target: float
     aggregate: str
     temperature: float
+    adjoint: object  # ExponentialAdjoint or a diffrax adjoint
 
 
 def _per_plant(tl: _TrainingLoop, v, theta):
     """The cost terms, the spec's hinge, the smallest smooth margin and `ok` of one training plant."""
     ts = metric_grid(tl.t1, tl.options.metric_dt)
     steady, _ = tl.options.windows(tl.t1)
-    p, c = configure(tl.plant, tl.controller, tl.addresses, jnp.concatenate([v, theta]))
-    _, em, code, _ = rollout(p, c, tl.reference, tl.t1, None, ts, tl.options)
+    if isinstance(tl.adjoint, ExponentialAdjoint):  # differentiated in the gains only, not the plant's
+        p, c = configure(tl.plant, tl.controller, tl.addresses[len(tl.gain_addresses):], theta)
+        em, code = adjoint_rollout(p, c, tl.gain_addresses, v, tl.reference, tl.t1, ts, tl.options, tl.adjoint)
+    else:
+        p, c = configure(tl.plant, tl.controller, tl.addresses, jnp.concatenate([v, theta]))
+        _, em, code, _ = rollout(p, c, tl.reference, tl.t1, None, ts, tl.options, adjoint=tl.adjoint)
     tr, ef, ch, rms, fin = _raw_terms(ts, em, steady, tl.weights.term())
     sm = surrogate_margins(tl.spec, ts, em, code, steady)
     hinge = sum(jnp.maximum(tl.spec_target - sm[k], 0.0) ** 2 for k in tl.spec.names)
@@ -316,7 +330,8 @@ def _training_cost(pb: _Problem):
     s = pb.s
     tl = _TrainingLoop(pb.plant, pb.controller, pb.spec, pb.reference, pb.t1, pb.gains.addresses, pb.addresses,
                        np.asarray(pb.gains.lows), np.stack([pb.draws[n] for n in pb.train_box], axis=1), pb.options,
-                       s["weights"], s["spec_weight"], s["spec_target"], s["aggregate"], s["temperature"])
+                       s["weights"], s["spec_weight"], s["spec_target"], s["aggregate"], s["temperature"],
+                       s["adjoint"])
     (tr0, ef0, ch0, _, _, _, ok0), ceil0 = _initial_terms(tl, to_unconstrained(pb.gains.initial, pb.gains.lows))
     if not bool(np.all(np.asarray(ok0))):
         bad = np.nonzero(~np.asarray(ok0))[0].tolist()
@@ -392,6 +407,7 @@ def _robust_meta(pb: _Problem, norms, tune_wall, best_cost, stopped, initial_cos
         "normalisation_mean_over_training_plants": dict(
             zip(("tracking", "effort", "chattering", "margin"), norms, strict=True)),
         "optimiser": describe_optimiser(s["learning_rate"]),
+        "gradient": describe_adjoint(s["adjoint"]),
         "steps": s["steps"],
         "wall_time_s_tuning": tune_wall,
         "best_cost": best_cost,
