@@ -97,10 +97,13 @@ def log(*a):
     print(*a, file=sys.stderr, flush=True)
 
 
-def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
+def interleaved(fns: dict, repeat: int, label: str = "", settle: float = 0.3) -> dict:
     """Call every zero-argument function once (the first call: compile + run), then
     `repeat` rounds calling each in turn. Returns `{key: {"first_s", "wall_s": [...],
-    "cpu_s": [...], "out": last output}}` (wall: `perf_counter`, CPU: `process_time`)."""
+    "cpu_s": [...], "out": last output}}` (wall: `perf_counter`, CPU: `process_time`).
+    Each timed call starts after `settle` seconds of idling, so that work left over from
+    the previous call on other threads (XLA frees a program's buffers after
+    `block_until_ready` returns) is not counted in the next one's CPU time."""
     res = {}
     for k, f in fns.items():
         t0 = time.perf_counter()
@@ -109,6 +112,7 @@ def interleaved(fns: dict, repeat: int, label: str = "") -> dict:
         log(f"  {label} {k}: first call {res[k]['first_s']:.2f} s")
     for r in range(repeat):
         for k, f in fns.items():
+            time.sleep(settle)
             t0, c0 = time.perf_counter(), time.process_time()
             out = jax.block_until_ready(f())
             res[k]["wall_s"].append(time.perf_counter() - t0)

@@ -9,7 +9,8 @@ builds `proposed-revised` on preset `paper` and times:
 - `tune`: 3 steps over t1 = 1 s (7 gains, one start, reverse mode: `tune`'s default gradient
   when the kept files were measured); then 3 steps from kappa1 = 510
   (its second call reuses the programs the first compiled);
-- `tune_robust`: PID, Kp, 4 training plants, 2 steps over t1 = 0.5 s, no certificate; then from Kp x 1.1.
+- `tune_robust`: PID, Kp, 4 training plants, 2 steps over t1 = 0.5 s, no certificate (reverse
+  mode, as for `tune`); then from Kp x 1.1.
 
 `--cache` runs every call twice per round with JAX's persistent compilation cache in a new,
 empty folder (`JAX_COMPILATION_CACHE_DIR`): the first process compiles and writes the
@@ -38,7 +39,7 @@ import numpy as np
 from _common import check_json_path, child_env, emit, git_head, log, machine_record
 
 CHILD = r"""
-import json, sys, time
+import inspect, json, sys, time
 import diffrax
 import numpy as np
 t0 = time.perf_counter()
@@ -58,8 +59,11 @@ def run(c, shift):
         r = ej.tune(plant, c, t1=1.0, steps=3, adjoint=diffrax.RecursiveCheckpointAdjoint())
         return {"cost_history": [float(np.min(v)) for v in r.history["cost"]]}
     pid = ej.PID() if shift == 0.0 else ej.PID().with_gains({"Kp": 1.1 * float(ej.PID().Kp)})
+    # reverse mode, as the kept files measured it (versions before `adjoint=` had only that)
+    has_adjoint = "adjoint" in inspect.signature(ej.tune_robust).parameters
+    kw = {"adjoint": diffrax.RecursiveCheckpointAdjoint()} if has_adjoint else {}
     r = ej.tune_robust(plant, pid, ej.Spec(e_max=1e-3, u_max=500.0), ("Kp",), train_samples=4, steps=2, t1=0.5,
-                       certify_samples=0)
+                       certify_samples=0, **kw)
     return {"cost_history": [float(v) for v in r.history["cost"]]}
 t = time.perf_counter(); first = run(c, 0.0); t_first = time.perf_counter() - t
 t = time.perf_counter(); second = run(c.with_gains({"kappa1": 510.0}), 50.0); t_second = time.perf_counter() - t

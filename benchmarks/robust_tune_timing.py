@@ -33,7 +33,7 @@ r = ej.tune_robust(plant, ctrl, ej.Spec(5e-6, 200.0), train_samples=8, plant_par
 with open(sys.argv[1], "w") as f:
     json.dump(r.to_dict(), f)
 """
-SETTINGS = {"reverse mode (adjoint=diffrax.RecursiveCheckpointAdjoint())": ["reverse"],
+SETTINGS = {"reverse mode (adjoint=RecursiveCheckpointAdjoint())": ["reverse"],
             "continuous adjoint (adjoint=None, the default)": ["adjoint"]}
 
 

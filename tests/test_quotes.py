@@ -688,25 +688,29 @@ def _cpu_wall(v):
     return f"{v:#.3g}"
 
 
+def _megabytes(v):
+    return f"{v / 1e6:.3g}" if v < 1e9 else f"{v / 1e6:.0f}"
+
+
 _ADJ_ROWS = [
-    ("| the cost alone (forward) | 0.167 (0.146) | 1 | | 0.437 (0.385) | 1 | |", "forward",
+    ("| the cost alone (forward) | 0.192 (0.192) | 1 | | 0.487 (0.486) | 1 | |", "forward",
      ("cpu_s", "wall_s")),
-    ("| reverse mode through the solver | 0.927 (0.804) | 5.53 | 3.4e-05 | 2.57 (2.21) | 5.87 | 1.1e-04 |", "reverse",
+    ("| reverse mode through the solver | 1.24 (1.07) | 6.44 | 3.4e-05 | 3.33 (2.86) | 6.84 | 1.1e-04 |", "reverse",
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| `ExponentialAdjoint()` (dt 2.5e-4 s) | 0.250 (0.225) | 1.49 | 1.0e-04 | 0.594 (0.539) | 1.36 | 1.9e-04 |", _A1,
+    ("| `ExponentialAdjoint()` (dt 2.5e-4 s) | 0.331 (0.289) | 1.72 | 1.0e-04 | 0.912 (0.797) | 1.87 | 1.9e-04 |", _A1,
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| `ExponentialAdjoint(1.25e-4)` | 0.345 (0.294) | 2.06 | 3.8e-05 | 0.807 (0.698) | 1.85 | 1.2e-04 |", _A2,
+    ("| `ExponentialAdjoint(1.25e-4)` | 0.458 (0.380) | 2.38 | 3.8e-05 | 1.05 (0.879) | 2.15 | 1.2e-04 |", _A2,
      ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
-    ("| reverse mode, 4 starts vmapped, per start | 0.342 | | | 0.893 | | |", "reverse, 4 starts",
+    ("| reverse mode, 16 starts vmapped, per start | 0.339 | | | 0.861 | | |", "reverse, 16 starts",
      ("cpu_s_per_start",)),
-    ("| `ExponentialAdjoint()`, 4 starts vmapped, per start | 0.214 | | | 0.497 | | |", _A1 + ", 4 starts",
+    ("| `ExponentialAdjoint()`, 16 starts vmapped, per start | 0.208 | | | 0.548 | | |", _A1 + ", 16 starts",
      ("cpu_s_per_start",)),
-    ("| `ExponentialAdjoint(block=10**9)` (one block) | 0.313 (0.264) | 1.87 | 1.0e-04 | 0.808 (0.683) | 1.85 | 1.9e-04 |",
+    ("| `ExponentialAdjoint(block=10**9)` (one block) | 0.507 (0.441) | 2.64 | 1.0e-04 | 1.05 (0.913) | 2.17 | 1.9e-04 |",
      _A1 + ", one block", ("cpu_s", "wall_s", "over_forward_cpu", "max_diff_vs_central_differences_relative_to_largest")),
 ]
-_ADJ_MEM = [("| reverse mode through the solver | 0.707 | 0.883 | 2.66 | 3.29 |", "reverse"),
-            ("| `ExponentialAdjoint()` (blocks of 64) | 4.23 | 8.34 | 18.2 | 36.2 |", _A1),
-            ("| `ExponentialAdjoint(block=10**9)` (one block) | 91.4 | 183 | 354 | 709 |", _A1 + ", one block")]
+_ADJ_MEM = [("| reverse mode through the solver | 0.707 | 0.883 | 10.5 | 13.0 |", "reverse"),
+            ("| `ExponentialAdjoint()` (blocks of 64) | 4.22 | 8.34 | 72.7 | 145 |", _A1),
+            ("| `ExponentialAdjoint(block=10**9)` (one block) | 87.6 | 175 | 1402 | 2804 |", _A1 + ", one block")]
 _ADJ_FMT = {"over_forward_cpu": lambda v: f"{v:.2f}", "max_diff_vs_central_differences_relative_to_largest":
             lambda v: f"{v:.1e}"}
 _FD = "compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves)"
@@ -722,10 +726,10 @@ QUOTES += [
     for row, name, keys in _ADJ_ROWS for h in (1, 2) for key in keys
 ] + [
     ("docs/benchmarks.md", f"| compiled peer: one-sided finite differences (8 LSODA solves) | {a} | | | {b} | | |",
-     ADJ, _AH.format(h, _FD) + "cpu_s", _cpu_wall) for h, (a, b) in [(1, ("0.238", "0.590")), (2, ("0.238", "0.590"))]
+     ADJ, _AH.format(h, _FD) + "cpu_s", _cpu_wall) for h, (a, b) in [(1, ("0.309", "0.568")), (2, ("0.309", "0.568"))]
 ] + [
-    ("docs/benchmarks.md", row, ADJ, _AH.format(h, name + starts) + "xla_temp_bytes", lambda v: f"{v / 1e6:.3g}")
-    for row, name in _ADJ_MEM for h in (1, 2) for starts in ("", ", 4 starts")
+    ("docs/benchmarks.md", row, ADJ, _AH.format(h, name + starts) + "xla_temp_bytes", _megabytes)
+    for row, name in _ADJ_MEM for h in (1, 2) for starts in ("", ", 16 starts")
 ] + [
     ("docs/benchmarks.md", row, ACC, f"cases.{case}.by_step.{step}.max_diff_relative_to_largest", lambda v: f"{v:.1e}")
     for row, case in _ACC_ROWS for step in ("250000 ns", "62500 ns", "15625 ns")
@@ -739,23 +743,23 @@ QUOTES += [
     for text, f in [("load average 1.4 at the start: Dopri8 at rtol", ACC)]
 ] + [
     ("docs/benchmarks.md", text, ADJ, key, fmt) for text, key, fmt in [
-        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 1.0 at",
+        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 1.2 at",
          "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-        ("run, against 5.53x and 5.87x for reverse mode", _AH.format(1, "reverse") + "over_forward_cpu",
+        ("run, against 6.44x and 6.84x for reverse mode", _AH.format(1, "reverse") + "over_forward_cpu",
          lambda v: f"{v:.2f}"),
-        ("run, against 5.53x and 5.87x for reverse mode", _AH.format(2, "reverse") + "over_forward_cpu",
+        ("run, against 6.44x and 6.84x for reverse mode", _AH.format(2, "reverse") + "over_forward_cpu",
          lambda v: f"{v:.2f}"),
-        ("compiled peer's finite differences on one core (0.214 against 0.238 s over 1 s,",
-         _AH.format(1, _A1 + ", 4 starts") + "cpu_s_per_start", _cpu_wall),
-        ("compiled peer's finite differences on one core (0.214 against 0.238 s over 1 s,", _AH.format(1, _FD) + "cpu_s",
+        ("compiled peer's finite differences on one core (0.208 against 0.309 s over 1 s,",
+         _AH.format(1, _A1 + ", 16 starts") + "cpu_s_per_start", _cpu_wall),
+        ("compiled peer's finite differences on one core (0.208 against 0.309 s over 1 s,", _AH.format(1, _FD) + "cpu_s",
          _cpu_wall),
-        ("0.497 against 0.590 s over 2 s); one configuration", _AH.format(2, _A1 + ", 4 starts") + "cpu_s_per_start",
+        ("0.548 against 0.568 s over 2 s). One configuration", _AH.format(2, _A1 + ", 16 starts") + "cpu_s_per_start",
          _cpu_wall),
-        ("0.497 against 0.590 s over 2 s); one configuration", _AH.format(2, _FD) + "cpu_s", _cpu_wall),
-        ("peer's (0.250 against 0.238 s, 0.594 against 0.590 s)", _AH.format(1, _A1) + "cpu_s", _cpu_wall),
-        ("peer's (0.250 against 0.238 s, 0.594 against 0.590 s)", _AH.format(2, _A1) + "cpu_s", _cpu_wall),
-        ("against 5.9 s over 1 s)", _AH.format(1, "reverse") + "first_call_s", lambda v: f"{v:.1f}"),
-        ("takes less than reverse mode's (3.6", _AH.format(1, _A1) + "first_call_s", lambda v: f"{v:.1f}"),
+        ("0.548 against 0.568 s over 2 s). One configuration", _AH.format(2, _FD) + "cpu_s", _cpu_wall),
+        ("peer's (0.331 against 0.309 s, 0.912 against 0.568 s)", _AH.format(1, _A1) + "cpu_s", _cpu_wall),
+        ("peer's (0.331 against 0.309 s, 0.912 against 0.568 s)", _AH.format(2, _A1) + "cpu_s", _cpu_wall),
+        ("against 16.0 s over 1 s)", _AH.format(1, "reverse") + "first_call_s", lambda v: f"{v:.1f}"),
+        ("takes less than reverse mode's (10.2", _AH.format(1, _A1) + "first_call_s", lambda v: f"{v:.1f}"),
     ]
 ]
 
@@ -946,6 +950,22 @@ QUOTES += [
     ]
 ]
 
+
+# docs/certificates.md, "Robust tuning", against docs/robust_tune_timing.json
+_RTT = "docs/robust_tune_timing.json"
+_RTT_REV, _RTT_ADJ = ("settings.reverse mode (adjoint=RecursiveCheckpointAdjoint()).",
+                      "settings.continuous adjoint (adjoint=None, the default).")
+QUOTES += [("docs/certificates.md", text, _RTT, key, fmt) for text, key, fmt in [
+    ("average 1.0 at the start; another machine", "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+    ("compare within it): 67.1 s", _RTT_ADJ + "median_wall_s", lambda v: f"{v:.1f}"),
+    ("wall with the adjoint against 127.0 s in reverse mode", _RTT_REV + "median_wall_s", lambda v: f"{v:.1f}"),
+    ("(of it the tuning itself 57.6 against 114.0 s)", _RTT_ADJ + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
+    ("(of it the tuning itself 57.6 against 114.0 s)", _RTT_REV + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
+    ("The cost histories agree within 3.1e-06 (relative)", "largest_relative_difference_of_the_cost_histories",
+     lambda v: f"{v:.1e}"),
+    ("the tuned gains within 2.5e-05,", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
+]] + [("docs/benchmarks.md", "certificates.md#robust-tuning): 67 against 127 s", _RTT, key, lambda v: f"{v:.0f}")
+      for key in (_RTT_ADJ + "median_wall_s", _RTT_REV + "median_wall_s")]
 
 def _value(kept: str, key: str):
     path = ROOT / kept
