@@ -184,6 +184,18 @@ def fresh_process_rounds(settings: dict, one, repeat: int, suffix: str = "") -> 
     return out
 
 
+def compare_gradients(doc: dict, rev: dict, adj: dict) -> dict:
+    """Add to `doc` how a tuning run with reverse mode (`rev`, a `fresh_process_rounds`
+    setting) and one with the continuous adjoint (`adj`) compare: the wall-time ratio of
+    their medians, and the largest relative differences of the first rounds' cost
+    histories and tuned gains."""
+    doc["reverse_over_adjoint_wall"] = rev["median_wall_s"] / adj["median_wall_s"]
+    h_r, h_a = np.array(rev["runs"][0]["cost_history"]), np.array(adj["runs"][0]["cost_history"])
+    doc["largest_relative_difference_of_the_cost_histories"] = float(np.max(np.abs(h_a - h_r) / np.abs(h_r)))
+    g_r, g_a = rev["runs"][0]["gains"], adj["runs"][0]["gains"]
+    doc["largest_relative_difference_of_the_tuned_gains"] = max(abs(g_a[k] - g_r[k]) / abs(g_r[k]) for k in g_r)
+    return doc
+
 def median(v):
     return float(np.median(v)) if len(v) else None
 

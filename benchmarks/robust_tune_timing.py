@@ -18,8 +18,8 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-from _common import child_env, emit, fresh_process_arguments, fresh_process_rounds, machine_record, timed_child
+from _common import (child_env, compare_gradients, emit, fresh_process_arguments, fresh_process_rounds, machine_record,
+                     timed_child)
 
 CHILD = r"""
 import json, sys
@@ -51,12 +51,7 @@ def main():
                    "plant_params=SCENARIO_PARAMETERS, steps=10, t1=2.0, aggregate='worst', certify_samples=0)",
            "settings": fresh_process_rounds(SETTINGS, _one, args.repeat, ".json")}
     rev, adj = (doc["settings"][k] for k in SETTINGS)
-    doc["reverse_over_adjoint_wall"] = rev["median_wall_s"] / adj["median_wall_s"]
-    h_r, h_a = np.array(rev["runs"][0]["cost_history"]), np.array(adj["runs"][0]["cost_history"])
-    doc["largest_relative_difference_of_the_cost_histories"] = float(np.max(np.abs(h_a - h_r) / np.abs(h_r)))
-    g_r, g_a = rev["runs"][0]["gains"], adj["runs"][0]["gains"]
-    doc["largest_relative_difference_of_the_tuned_gains"] = max(abs(g_a[k] - g_r[k]) / abs(g_r[k]) for k in g_r)
-    emit(doc, args.json)
+    emit(compare_gradients(doc, rev, adj), args.json)
 
 
 if __name__ == "__main__":

@@ -24,7 +24,8 @@ import sys
 from pathlib import Path
 
 import numpy as np
-from _common import child_env, emit, fresh_process_arguments, fresh_process_rounds, machine_record, timed_child
+from _common import (child_env, compare_gradients, emit, fresh_process_arguments, fresh_process_rounds, machine_record,
+                     timed_child)
 
 COMMAND = ["tune", "--steps", "15", "--t1", "2", "--no-evaluate", "--quiet"]
 SETTINGS = {"reverse mode (--gradient reverse)": ["--gradient", "reverse"],
@@ -58,12 +59,7 @@ def main():
         doc["warm_over_cold_wall"] = {k: doc["settings"][f"{k}, warm cache"]["median_wall_s"]
                                       / doc["settings"][f"{k}, cold cache"]["median_wall_s"] for k in SETTINGS}
     rev, adj = (doc["settings"][next(s for s in settings if s.startswith(k))] for k in SETTINGS)
-    doc["reverse_over_adjoint_wall"] = rev["median_wall_s"] / adj["median_wall_s"]
-    h_r, h_a = np.array(rev["runs"][0]["cost_history"]), np.array(adj["runs"][0]["cost_history"])
-    doc["largest_relative_difference_of_the_cost_histories"] = float(np.max(np.abs(h_a - h_r) / np.abs(h_r)))
-    g_r, g_a = rev["runs"][0]["gains"], adj["runs"][0]["gains"]
-    doc["largest_relative_difference_of_the_tuned_gains"] = max(abs(g_a[k] - g_r[k]) / abs(g_r[k]) for k in g_r)
-    emit(doc, args.json)
+    emit(compare_gradients(doc, rev, adj), args.json)
 
 
 if __name__ == "__main__":
