@@ -765,18 +765,18 @@ QUOTES += [
 
 TUNE_T = "docs/tune_timing.json"
 _TR, _TA = "settings.reverse mode (--gradient reverse).", "settings.continuous adjoint (--gradient adjoint, the default)."
-_TROW_R = "| reverse mode (`--gradient reverse`) | 65.3 | 77.4 | 50.2, 60.9 | 0.20542 |"
-_TROW_A = "| continuous adjoint (`--gradient adjoint`, the default) | 26.5 | 37.1 | 18.3, 15.8 | 0.20542 |"
+_TROW_R = "| reverse mode (`--gradient reverse`) | 82.2 | 97.4 | 70.7, 68.7 | 0.20542 |"
+_TROW_A = "| continuous adjoint (`--gradient adjoint`, the default) | 36.1 | 50.9 | 22.6, 24.3 | 0.20542 |"
 QUOTES += [
     ("docs/benchmarks.md", text, TUNE_T, key, fmt) for text, key, fmt in [
         *[(row, pre + key, fmt) for row, pre in ((_TROW_R, _TR), (_TROW_A, _TA)) for key, fmt in [
             ("median_wall_s", lambda v: f"{v:.1f}"), ("median_cpu_s", lambda v: f"{v:.1f}"),
             ("runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"), ("runs.1.tune_wall_time_s", lambda v: f"{v:.1f}"),
             ("runs.0.cost_history.15", lambda v: f"{v:.5f}"), ("runs.1.cost_history.15", lambda v: f"{v:.5f}")]],
-        ("Medians of 2 rounds, the two in turn (load average 0.4 at", "machine.load_average_1_5_15_min_at_start.0",
+        ("Medians of 2 rounds, the two in turn (load average 0.2 at", "machine.load_average_1_5_15_min_at_start.0",
          lambda v: f"{v:.1f}"),
-        ("command takes 2.5x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
-        ("within 4.0e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
+        ("command takes 2.3x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
+        ("within 3.9e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
         ("tuned gains within 5.0e-05", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
     ]
 ]
