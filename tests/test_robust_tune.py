@@ -3,14 +3,18 @@ fresh plants."""
 
 import json
 
+import diffrax
+import jax
+import jax.numpy as jnp
 import numpy as np
-
 import pytest
 from helpers import SCENARIO_SPEC as SPEC
 from helpers import SCENARIO_T1 as T1
 from helpers import strict_loads
 
 import ehsjax
+from ehsjax._batch import _robust_tune
+from ehsjax._batch._tuning_setup import to_unconstrained
 
 
 def test_tune_robust_bad_inputs_raise(loop):
@@ -44,12 +48,6 @@ class _Captured(Exception):
 def _training_gradient(monkeypatch, loop, adjoint):
     """The gradient of `tune_robust`'s training cost at the initial gains (PID, Kp and Ki,
     two training plants) under `adjoint`: the step function captured before the descent."""
-    import jax
-    import jax.numpy as jnp
-
-    from ehsjax._batch import _robust_tune
-    from ehsjax._batch._tuning_setup import to_unconstrained
-
     seen = {}
 
     def capture(pb, step, log):
@@ -71,8 +69,6 @@ def test_robust_gradient_by_the_adjoint_is_reverse_modes(monkeypatch, loop):
     """The default gradient (`ExponentialAdjoint()`, in the gains only) agrees with reverse
     mode through the solver over the training plants (PID over 0.3 s: the adjoint's
     frozen Jacobians are good to ~1e-3 of the largest sensitivity there)."""
-    import diffrax
-
     g_adj, default = _training_gradient(monkeypatch, loop, None)
     g_rev, _ = _training_gradient(monkeypatch, loop, diffrax.RecursiveCheckpointAdjoint())
     assert isinstance(default, ehsjax.ExponentialAdjoint)

@@ -235,8 +235,6 @@ def _checked_problem(plant, controller, spec, params, reference, t1, options, ce
     s["spec_target"] = check_real("spec_target", s["spec_target"], lo=0.0, hi=1.0, hi_open=True)
     check_weights(s["weights"])
     s["adjoint"] = check_adjoint(s["adjoint"])
-    if s["adjoint"] is None:
-        s["adjoint"] = ExponentialAdjoint()
     gains = tuned_gains(plant, controller, params)
     train_box = parameter_box(plant, s["spread"], s["plant_params"], s["box"])
     p_addr = box_addresses(plant, controller, train_box)

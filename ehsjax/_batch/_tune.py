@@ -191,13 +191,13 @@ def tune(
 
     `adjoint`: how the gradient of the continuous rollout is computed. The default
     (None: `ExponentialAdjoint()`) solves the loop's continuous adjoint backwards along
-    the forward solve ([`ExponentialAdjoint`][ehsjax.ExponentialAdjoint]), in about 1.5x a
+    the forward solve ([`ExponentialAdjoint`][ehsjax.ExponentialAdjoint]), in about 1.4-1.9x a
     forward run; it approximates the loop's gradient, to an accuracy that depends on the
     loop (within about 1e-4 of the largest sensitivity over steady windows of 1 s and
     more, up to about 0.5 % where a signal crosses a saturation or switch inside an
     adjoint step; measured on the benchmarks page). `diffrax.RecursiveCheckpointAdjoint()`
     differentiates through the solver's steps in reverse mode instead: the exact gradient
-    of the computed rollout, about 6x a forward run; any other diffrax adjoint is passed
+    of the computed rollout, about 6-7x a forward run; any other diffrax adjoint is passed
     to the solve. It does not apply to `sampled` (reverse mode through the sample scan).
 
     **Returns:** a [`TuneResult`][] with the gains, the history (cost, steady RMS
@@ -232,12 +232,14 @@ class _Problem(NamedTuple):
     adjoint: object  # ExponentialAdjoint or a diffrax adjoint
 
 
-def check_adjoint(adjoint):
-    """`adjoint` checked: None, an `ExponentialAdjoint` or a `diffrax.AbstractAdjoint`."""
+def check_adjoint(adjoint, continuous: bool = True):
+    """`adjoint` checked (None, an `ExponentialAdjoint` or a `diffrax.AbstractAdjoint`) and
+    resolved: None is the tuners' default, `ExponentialAdjoint()`, for a `continuous`
+    loop (a sampled loop keeps None: reverse mode through its scan)."""
     if adjoint is not None and not isinstance(adjoint, ExponentialAdjoint | diffrax.AbstractAdjoint):
         raise ValueError("adjoint must be an ehsjax.ExponentialAdjoint or a diffrax adjoint (e.g. "
                          f"diffrax.RecursiveCheckpointAdjoint()); got adjoint={adjoint!r}")
-    return adjoint
+    return ExponentialAdjoint() if adjoint is None and continuous else adjoint
 
 
 def check_weights(weights) -> CostWeights:
@@ -263,9 +265,7 @@ def _checked_problem(plant, controller, params, reference, t1, *, steps, starts,
     spread = check_real("spread", spread, lo=0.0, hi=1.0, hi_open=True)
     learning_rate = check_real("learning_rate", learning_rate, lo=0.0, lo_open=True)
     weights = check_weights(weights)
-    adjoint = check_adjoint(adjoint)
-    if adjoint is None and sampled is None:
-        adjoint = ExponentialAdjoint()
+    adjoint = check_adjoint(adjoint, continuous=sampled is None)
     names = default_tune_params(controller) if params is None else params
     gains = tuned_gains(plant, controller, names)
     check_loop(plant, controller, reference)
