@@ -62,7 +62,7 @@ def add_arguments(p):
     p.add_argument("--tracking-term", default="ise", choices=("ise", "iae", "itae"),
                    help="tracking term of the cost over the steady window (CostWeights.tracking_term)")
     p.add_argument("--gradient", default="adjoint", choices=("adjoint", "reverse"),
-                   help="adjoint (default): the loop's continuous adjoint (ehsjax.ExponentialAdjoint, about 1.4-1.9x a "
+                   help="adjoint (default): the loop's continuous adjoint (ehsjax.ExponentialAdjoint, about 1.5-1.9x a "
                         "forward run, approximate); reverse: reverse mode through the solver's steps (exact for the "
                         "computed rollout, about 6-7x a forward run)")
     p.add_argument("--adjoint-dt", type=float, default=None,
