@@ -147,12 +147,14 @@ def timed_child(cmd: list[str], env: dict | None = None) -> dict:
             "peak_rss_gib_of_the_largest_child_so_far": after.ru_maxrss / 2**20, "load_average_1_min_at_start": load}
 
 
-def fresh_process_arguments(doc: str, repeat: int, what: str, cache: bool = False):
+def fresh_process_arguments(doc: str, repeat: int, what: str, cache: bool = False, choices: dict | None = None):
     """The `--repeat` and `--json` arguments of a fresh-process timing script, checked
-    (and `--cache` where `cache`)."""
+    (and `--cache` where `cache`; each `{option: values}` of `choices`, required)."""
     import argparse
 
     ap = argparse.ArgumentParser(description=doc.splitlines()[0])
+    for option, values in (choices or {}).items():
+        ap.add_argument(option, choices=values, required=True)
     ap.add_argument("--repeat", type=int, default=repeat, help=f"rounds (each runs both {what}, in turn)")
     if cache:
         ap.add_argument("--cache", action="store_true", help="each setting cold and warm with JAX's persistent cache")

@@ -15,6 +15,15 @@ import os as _os
 # get XLA's own default.
 _LEGACY_EMITTERS_KNOWN = ((0, 5, 3), (0, 11))
 
+# XLA's CPU compiler runs a while loop whose bytes accessed per iteration (its cost
+# analysis) are under this threshold as one compiled function instead of one runtime call
+# per operation of its body (XLA's default: 1 024 bytes). Every loop of the package is far
+# above that and pays the per-operation calls on every step; this value takes them all.
+# An option of `--xla_backend_extra_options`, a map: releases whose XLA lacks the pass
+# ignore the key.
+_SMALL_LOOP_KEY = "xla_cpu_small_while_loop_byte_threshold"
+_SMALL_LOOP_BYTES = 1 << 40
+
 
 def _jaxlib_version() -> tuple[int, ...]:
     try:
@@ -34,6 +43,11 @@ def _cpu_flags() -> None:
       newer MLIR ones, which compile the loops' programs slower and run their batches
       slower on the CPU (docs/benchmarks.md, "XLA's CPU emitters");
       `XLA_FLAGS=--xla_cpu_use_fusion_emitters=true` keeps XLA's default.
+    - `xla_cpu_small_while_loop_byte_threshold` in `--xla_backend_extra_options`: each
+      while loop (a solve's steps) compiled as one function, not one runtime call per
+      operation and step (docs/benchmarks.md, "One compiled function per loop");
+      `XLA_FLAGS=--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1024`
+      keeps XLA's default.
     """
     flags = _os.environ.get("XLA_FLAGS", "")
     extra = []
@@ -45,8 +59,23 @@ def _cpu_flags() -> None:
     low, high = _LEGACY_EMITTERS_KNOWN
     if "xla_cpu_use_fusion_emitters" not in flags and low <= _jaxlib_version() < high:
         extra.append("--xla_cpu_use_fusion_emitters=false")
-    if extra:
+    flags = _with_small_loops(flags)
+    if extra or flags != _os.environ.get("XLA_FLAGS", ""):
         _os.environ["XLA_FLAGS"] = " ".join([flags, *extra]).strip()
+
+
+def _with_small_loops(flags: str) -> str:
+    """`flags` with the loop threshold added to `--xla_backend_extra_options` (the map
+    the user gave, if any, keeps its entries; a threshold the user gave is kept)."""
+    if _SMALL_LOOP_KEY in flags:
+        return flags
+    entry = f"{_SMALL_LOOP_KEY}={_SMALL_LOOP_BYTES}"
+    words = flags.split()
+    for i, word in enumerate(words):
+        if word.startswith("--xla_backend_extra_options="):
+            words[i] = word + ("," if not word.endswith("=") else "") + entry
+            return " ".join(words)
+    return " ".join([*words, f"--xla_backend_extra_options={entry}"])
 
 
 _cpu_flags()

@@ -1,4 +1,5 @@
-"""The XLA flags `import ehsjax` sets for the CPU backend, and that a user's own win."""
+"""The XLA flags `import ehsjax` sets for the CPU backend (the emitters, each while loop as one
+compiled function), and that a user's own win."""
 
 from __future__ import annotations
 
@@ -47,3 +48,34 @@ def test_the_flag_is_only_given_to_releases_that_know_it(monkeypatch, version, e
     ehsjax._cpu_flags()
     assert ("xla_cpu_use_fusion_emitters=false" in os.environ["XLA_FLAGS"]) == expected
     assert os.environ["XLA_FLAGS"].count("device_count") == 1
+
+
+LOOP_CHILD = ("import ehsjax, jax, jax.numpy as jnp\n"
+              "f = lambda x: jax.lax.fori_loop(0, 100, lambda i, y: jnp.sin(y) + 0.5 * y, x)\n"
+              "print('xla_cpu_small_call' in jax.jit(f).lower(jnp.ones(4096)).compile().as_text())")
+
+
+def _loop_is_one_function(xla_flags: str | None) -> bool:
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    if xla_flags is not None:
+        env["XLA_FLAGS"] = xla_flags
+    out = subprocess.run([sys.executable, "-c", LOOP_CHILD], env=env, capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    return out.stdout.strip().splitlines()[-1] == "True"
+
+
+def test_a_fresh_import_compiles_a_large_loop_as_one_function():
+    # a loop over 32 KiB of state: above XLA's default threshold, under the package's
+    assert _loop_is_one_function(None)
+    assert not _loop_is_one_function(f"--xla_backend_extra_options={ehsjax._SMALL_LOOP_KEY}=1024")
+
+
+@pytest.mark.parametrize("given, expected", [
+    ("", f"--xla_backend_extra_options={ehsjax._SMALL_LOOP_KEY}={ehsjax._SMALL_LOOP_BYTES}"),
+    ("--a=1 --xla_backend_extra_options=k=v", f"--a=1 --xla_backend_extra_options=k=v,{ehsjax._SMALL_LOOP_KEY}="
+     f"{ehsjax._SMALL_LOOP_BYTES}"),
+    (f"--xla_backend_extra_options={ehsjax._SMALL_LOOP_KEY}=1024", f"--xla_backend_extra_options="
+     f"{ehsjax._SMALL_LOOP_KEY}=1024"),
+])
+def test_the_loop_threshold_joins_the_users_extra_options_and_keeps_the_users_own(given, expected):
+    assert ehsjax._with_small_loops(given) == expected
