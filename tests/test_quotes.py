@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import re
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -17,6 +19,8 @@ TUNED = "docs/tuned_proposed_revised.json"
 NB01 = "notebooks/01_reproduce_paper.ipynb"
 INNER = "docs/inner_steps.json"
 CLC = "docs/closed_loop_cost.json"
+CLC_BL = "docs/closed_loop_cost_before_loops.json"  # the same table before each loop was one compiled function
+CLC_REP = "docs/closed_loop_cost_repeat.json"  # a second run of the current code
 PEER = "compiled peer: numbalsoda LSODA, rtol 1e-8 on y / S (one configuration)"
 CLC_PREV = "docs/closed_loop_cost_before_state_major.json"  # the same table with diffrax.Dopri8 as the default
 CLC_MLIR = "docs/closed_loop_cost_before_emitters.json"  # the same table with XLA's default CPU emitters
@@ -105,27 +109,27 @@ QUOTES = [
     ("docs/benchmarks.md", "`--method tsit5`, load 1.2): 7.58 against 8.25 us per configuration-step at 64\n  configurations (1.09x), 6.07 against 6.64 at 256 (1.09x), and one\n  configuration 36.71 against 35.90 (0.98x); metrics within 2.2e-5", LAYOUT_T5,
      "rows.batch 256.max_relative_metric_difference", lambda v: f"{v:.1e}".replace("e-05", "e-5")),
     # the one-run table (docs/closed_loop_cost.json) and the runs before it
-    ("docs/benchmarks.md", 'as it runs one configuration). Load average 0.8 at the start.', CLC,
+    ("docs/benchmarks.md", '(load average 0.8 at its start). Its table:', CLC_BL,
      'machine.load_average_1_5_15_min_at_start.0', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'costs 1.23x (1 s) and 1.27x (2 s) more per', CLC,
+    ("docs/benchmarks.md", 'costs 1.23x (1 s) and 1.27x (2 s) more per', CLC_BL,
      'table.0.ratios.sweep_with_diffrax_dopri8_over_default_per_config_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'costs 1.23x (1 s) and 1.27x (2 s) more per', CLC,
+    ("docs/benchmarks.md", 'costs 1.23x (1 s) and 1.27x (2 s) more per', CLC_BL,
      'table.1.ratios.sweep_with_diffrax_dopri8_over_default_per_config_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'costs 1.05x (1 s) and\n  0.94x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs 1.05x (1 s) and\n  0.94x (2 s)', CLC_BL,
      'table.0.ratios.simulate_with_diffrax_dopri8_over_default_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'costs 1.05x (1 s) and\n  0.94x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs 1.05x (1 s) and\n  0.94x (2 s)', CLC_BL,
      'table.1.ratios.simulate_with_diffrax_dopri8_over_default_cpu', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'ehsjax is 51x (1 s) and 45x (2 s)', CLC,
+    ("docs/benchmarks.md", 'ehsjax is 51x (1 s) and 45x (2 s)', CLC_BL,
      'table.0.ratios.scipy_over_batched_per_config_cpu', lambda v: f"{v:.0f}"),
-    ("docs/benchmarks.md", 'ehsjax is 51x (1 s) and 45x (2 s)', CLC,
+    ("docs/benchmarks.md", 'ehsjax is 51x (1 s) and 45x (2 s)', CLC_BL,
      'table.1.ratios.scipy_over_batched_per_config_cpu', lambda v: f"{v:.0f}"),
-    ("docs/benchmarks.md", 'costs\n  0.95x (1 s) and 0.93x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs\n  0.95x (1 s) and 0.93x (2 s)', CLC_BL,
      'table.0.ratios.compiled_over_batched_per_config_cpu', lambda v: f"{1 / v:.2f}"),
-    ("docs/benchmarks.md", 'costs\n  0.95x (1 s) and 0.93x (2 s)', CLC,
+    ("docs/benchmarks.md", 'costs\n  0.95x (1 s) and 0.93x (2 s)', CLC_BL,
      'table.1.ratios.compiled_over_batched_per_config_cpu', lambda v: f"{1 / v:.2f}"),
-    ("docs/benchmarks.md", '(ratios\n  1.058 and 1.077)', CLC,
+    ("docs/benchmarks.md", '(ratios\n  1.058 and 1.077)', CLC_BL,
      'table.0.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", '(ratios\n  1.058 and 1.077)', CLC,
+    ("docs/benchmarks.md", '(ratios\n  1.058 and 1.077)', CLC_BL,
      'table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", '(load 0.4 at its start, the other 0.6)', CLC_MLIR,
      'machine.load_average_1_5_15_min_at_start.0', lambda v: f"{v:.1f}"),
@@ -149,57 +153,57 @@ QUOTES = [
      'table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", '(the compiled peer 0.0974 CPU s over\n  1 s in the run with `diffrax.Dopri8` as the default, 0.0341 here)', CLC_PREV,
      f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
-    ("docs/benchmarks.md", '(the compiled peer 0.0974 CPU s over\n  1 s in the run with `diffrax.Dopri8` as the default, 0.0341 here)', CLC,
+    ("docs/benchmarks.md", '(the compiled peer 0.0974 CPU s over\n  1 s in the run with `diffrax.Dopri8` as the default, 0.0341 here)', CLC_BL,
      f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
-    ("docs/benchmarks.md", '`ehsjax.tolerance_search` answered rtol\n  1e-7', CLC,
+    ("docs/benchmarks.md", '`ehsjax.tolerance_search` answered rtol\n  1e-7', CLC_BL,
      'table.0.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, per configuration).rtol', lambda v: f"{v:.0e}".replace("e-0", "e-")),
-    ("docs/benchmarks.md", '(at 1e-6 the worst checked configuration was 2.5e-08 m off', CLC,
+    ("docs/benchmarks.md", '(at 1e-6 the worst checked configuration was 2.5e-08 m off', CLC_BL,
      'table.0.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, per configuration).worst_error_of_the_checked_by_rtol_m.1e-06', lambda v: f"{v:.1e}"),
-    ("docs/benchmarks.md", 'given within 1e-8 m); 4 810 steps per configuration over 1 s', CLC,
+    ("docs/benchmarks.md", 'given within 1e-8 m); 4 810 steps per configuration over 1 s', CLC_BL,
      'table.0.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, per configuration).steps_per_config_median', lambda v: f"{v:,.0f}".replace(",", " ")),
-    ("docs/benchmarks.md", 'instead\n  of 7 468 at the default', CLC,
+    ("docs/benchmarks.md", 'instead\n  of 7 468 at the default', CLC_BL,
      'table.0.rows.ehsjax sweep (64 configurations, per configuration).steps_per_config_median', lambda v: f"{v:,.0f}".replace(",", " ")),
-    ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC,
+    ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC_BL,
      'table.0.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).errors_by_rtol_m.1e-07', lambda v: f"{v:.1e}".replace("e-0", "e-")),
-    ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC,
+    ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC_BL,
      'table.1.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).errors_by_rtol_m.1e-07', lambda v: f"{v:.1e}".replace("e-0", "e-")),
-    ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC,
+    ("docs/benchmarks.md", '(3.6e-9 m over 1 s, 5.8e-9 m over 2 s; its 1e-6 is 2.4e-7 m off)', CLC_BL,
      'table.0.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).errors_by_rtol_m.1e-06', lambda v: f"{v:.1e}".replace("e-0", "e-")),
-    ("docs/benchmarks.md", "1.23x the compiled peer's over\n  1 s and 1.91x over 2 s", CLC,
+    ("docs/benchmarks.md", "1.23x the compiled peer's over\n  1 s and 1.91x over 2 s", CLC_BL,
      'table.0.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3g}"),
-    ("docs/benchmarks.md", "1.23x the compiled peer's over\n  1 s and 1.91x over 2 s", CLC,
+    ("docs/benchmarks.md", "1.23x the compiled peer's over\n  1 s and 1.91x over 2 s", CLC_BL,
      'table.1.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.3g}"),
-    ("docs/benchmarks.md", 'LSODA at 1e-7 needs 147 415', CLC,
+    ("docs/benchmarks.md", 'LSODA at 1e-7 needs 147 415', CLC_BL,
      'table.1.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).nfev', lambda v: f"{v:,.0f}".replace(",", " ")),
-    ("docs/benchmarks.md", 'evaluations over 2 s\n  against 43 061 over 1 s', CLC,
+    ("docs/benchmarks.md", 'evaluations over 2 s\n  against 43 061 over 1 s', CLC_BL,
      'table.0.rows.matched accuracy: compiled peer, numbalsoda LSODA at the loosest rtol within 1e-08 m (one configuration).nfev', lambda v: f"{v:,.0f}".replace(",", " ")),
     ("docs/benchmarks.md", 'found 1e-6 and reported 1.16x and 1.63x', CLC_NOM,
      'table.0.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.2f}"),
     ("docs/benchmarks.md", 'found 1e-6 and reported 1.16x and 1.63x', CLC_NOM,
      'table.1.ratios.matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core', lambda v: f"{v:.2f}"),
-    ("docs/benchmarks.md", 'One `simulate` costs 5.3x (1 s) and 5.5x (2 s)', CLC,
+    ("docs/benchmarks.md", 'One `simulate` costs 5.3x (1 s) and 5.5x (2 s)', CLC_BL,
      'table.0.ratios.single_over_compiled_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'One `simulate` costs 5.3x (1 s) and 5.5x (2 s)', CLC,
+    ("docs/benchmarks.md", 'One `simulate` costs 5.3x (1 s) and 5.5x (2 s)', CLC_BL,
      'table.1.ratios.single_over_compiled_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'costs 6.3-7.2x a forward run in this run', CLC,
+    ("docs/benchmarks.md", 'costs 6.3-7.2x a forward run in this run', CLC_BL,
      'table.0.ratios.reverse_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'costs 6.3-7.2x a forward run in this run', CLC,
+    ("docs/benchmarks.md", 'costs 6.3-7.2x a forward run in this run', CLC_BL,
      'table.1.ratios.reverse_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "3.7x (1 s) and 4.4x (2 s) the\n  compiled peer's finite differences", CLC,
+    ("docs/benchmarks.md", "3.7x (1 s) and 4.4x (2 s) the\n  compiled peer's finite differences", CLC_BL,
      'table.0.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{1 / v:.1f}"),
-    ("docs/benchmarks.md", "3.7x (1 s) and 4.4x (2 s) the\n  compiled peer's finite differences", CLC,
+    ("docs/benchmarks.md", "3.7x (1 s) and 4.4x (2 s) the\n  compiled peer's finite differences", CLC_BL,
      'table.1.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{1 / v:.1f}"),
-    ("docs/benchmarks.md", '(ratios 0.272 and 0.225)', CLC,
+    ("docs/benchmarks.md", '(ratios 0.272 and 0.225)', CLC_BL,
      'table.0.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{v:.3g}"),
-    ("docs/benchmarks.md", '(ratios 0.272 and 0.225)', CLC,
+    ("docs/benchmarks.md", '(ratios 0.272 and 0.225)', CLC_BL,
      'table.1.ratios.compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu', lambda v: f"{v:.3g}"),
-    ("docs/benchmarks.md", 'about as much or more (7.3x and 15.5x)', CLC,
+    ("docs/benchmarks.md", 'about as much or more (7.3x and 15.5x)', CLC_BL,
      'table.0.ratios.forward_mode_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", 'about as much or more (7.3x and 15.5x)', CLC,
+    ("docs/benchmarks.md", 'about as much or more (7.3x and 15.5x)', CLC_BL,
      'table.1.ratios.forward_mode_gradient_over_forward_cpu', lambda v: f"{v:.1f}"),
-    ("docs/benchmarks.md", "gradient costs 0.362 s per start on 1 s, 1.3x the peer's 0.269 s", CLC,
+    ("docs/benchmarks.md", "gradient costs 0.362 s per start on 1 s, 1.3x the peer's 0.269 s", CLC_BL,
      'table.0.rows.ehsjax gradient in 7 gains, reverse mode, 4 starts vmapped (per start).cpu_s', lambda v: f"{v:.3f}"),
-    ("docs/benchmarks.md", "gradient costs 0.362 s per start on 1 s, 1.3x the peer's 0.269 s", CLC,
+    ("docs/benchmarks.md", "gradient costs 0.362 s per start on 1 s, 1.3x the peer's 0.269 s", CLC_BL,
      'table.0.rows.compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves).cpu_s', lambda v: f"{v:.3f}"),
     ("docs/benchmarks.md", "the odd power 25.2 ns per element", RHS_NOW, "ns_per_f64_element.odd power, pow", lambda v: f"{v:.1f}"),
     ("docs/benchmarks.md", "with `pow` against 16.3 ns as `exp(a log)`", RHS_NOW, "ns_per_f64_element.odd power, exp(a log)", lambda v: f"{v:.1f}"),
@@ -327,15 +331,23 @@ QUOTES += [
          "fresh_process.first_call_s", lambda v: f"{v:.1f}"),
         ("docs/benchmarks.md", "(5.3 s for the first call, 1.42 s", "docs/closed_loop_cost_full_run.json",
          "fresh_process.warm_wall_s", lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| `import ehsjax` | 1.02 s |", "docs/quickstart_timing.json", "runs.0.import_s",
+        ("docs/benchmarks.md", "| `import ehsjax` | 1.72 s |", "docs/quickstart_timing.json", "runs.1.import_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| first call (tracing, compilation and one run) | 3.09 s |", "docs/quickstart_timing.json",
-         "runs.0.first_simulate_s",
+        ("docs/benchmarks.md", "| first call (tracing, compilation and one run) | 4.79 s |", "docs/quickstart_timing.json",
+         "runs.1.first_simulate_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "| second call, new gain values (no recompilation) | 0.89 s |", "docs/quickstart_timing.json",
-         "runs.0.second_simulate_new_gains_s",
+        ("docs/benchmarks.md", "| second call, new gain values (no recompilation) | 0.34 s |", "docs/quickstart_timing.json",
+         "runs.1.second_simulate_new_gains_s",
          lambda v: f"{v:.2f}"),
-        ("docs/benchmarks.md", "over t1 = 4 s\n(41 658 steps", "docs/quickstart_timing.json", "runs.0.num_steps",
+        ("docs/benchmarks.md", "(3.09 s for the first call, 0.89 s for the second", "docs/quickstart_timing_before_loops.json",
+         "runs.0.first_simulate_s", lambda v: f"{v:.2f}"),
+        ("docs/benchmarks.md", "(3.09 s for the first call, 0.89 s for the second", "docs/quickstart_timing_before_loops.json",
+         "runs.0.second_simulate_new_gains_s", lambda v: f"{v:.2f}"),
+        ("docs/benchmarks.md", "machine: its `import ehsjax` took 1.02 s)", "docs/quickstart_timing_before_loops.json",
+         "runs.0.import_s", lambda v: f"{v:.2f}"),
+        ("docs/benchmarks.md", "wall seconds; load average 1.1 at the start):", "docs/quickstart_timing.json",
+         "load_average_1_5_15.0", lambda v: f"{v:.1f}"),
+        ("docs/benchmarks.md", "over t1 = 4 s\n(41 678 steps", "docs/quickstart_timing.json", "runs.1.num_steps",
          lambda v: f"{v:,}".replace(",", " ")),
         ("docs/benchmarks.md", "(6.60 against 6.71 forward runs)", "docs/continuous_adjoint.json",
          "rows.continuous adjoint, backward Tsit5 at rtol 1e-04.over_forward_cpu", lambda v: f"{v:.2f}"),
@@ -765,18 +777,18 @@ QUOTES += [
 
 TUNE_T = "docs/tune_timing.json"
 _TR, _TA = "settings.reverse mode (--gradient reverse).", "settings.continuous adjoint (--gradient adjoint, the default)."
-_TROW_R = "| reverse mode (`--gradient reverse`) | 82.2 | 97.4 | 70.7, 68.7 | 0.20542 |"
-_TROW_A = "| continuous adjoint (`--gradient adjoint`, the default) | 36.1 | 50.9 | 22.6, 24.3 | 0.20542 |"
+_TROW_R = "| reverse mode (`--gradient reverse`) | 42.1 | 46.0 | 28.9, 30.7 | 0.20542 |"
+_TROW_A = "| continuous adjoint (`--gradient adjoint`, the default) | 31.9 | 38.2 | 19.7, 19.1 | 0.20542 |"
 QUOTES += [
     ("docs/benchmarks.md", text, TUNE_T, key, fmt) for text, key, fmt in [
         *[(row, pre + key, fmt) for row, pre in ((_TROW_R, _TR), (_TROW_A, _TA)) for key, fmt in [
             ("median_wall_s", lambda v: f"{v:.1f}"), ("median_cpu_s", lambda v: f"{v:.1f}"),
             ("runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"), ("runs.1.tune_wall_time_s", lambda v: f"{v:.1f}"),
             ("runs.0.cost_history.15", lambda v: f"{v:.5f}"), ("runs.1.cost_history.15", lambda v: f"{v:.5f}")]],
-        ("Medians of 2 rounds, the two in turn (load average 0.2 at", "machine.load_average_1_5_15_min_at_start.0",
+        ("Medians of 2 rounds, the two in turn (load average 1.0 at", "machine.load_average_1_5_15_min_at_start.0",
          lambda v: f"{v:.1f}"),
-        ("command takes 2.3x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"),
-        ("within 3.9e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
+        ("command takes 1.32x less wall time", "reverse_over_adjoint_wall", lambda v: f"{v:.2f}"),
+        ("within 4.0e-06 (relative)", "largest_relative_difference_of_the_cost_histories", lambda v: f"{v:.1e}"),
         ("tuned gains within 5.0e-05", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
     ]
 ]
@@ -923,10 +935,10 @@ QUOTES += [
          "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
         ("slower machine of the same kind (the compiled peer 0.0479 CPU s over 1 s", CLC_EARLIER,
          f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
-        ("there, 0.0341 here)", CLC, f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
+        ("there, 0.0341 here)", CLC_BL, f"table.0.rows.{PEER}.cpu_s", lambda v: f"{v:.4f}"),
         ("sweep against the compiled peer, 0.784x to 1.077x)", CLC_EARLIER,
          "table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
-        ("sweep against the compiled peer, 0.784x to 1.077x)", CLC,
+        ("sweep against the compiled peer, 0.784x to 1.077x)", CLC_BL,
          "table.1.ratios.batched_throughput_per_machine_over_compiled_one_process_per_core", lambda v: f"{v:.3f}"),
         *[(text, CLC_EARLIER, f"table.{i}.ratios.{key}", fmt) for i in (0, 1) for text, key, fmt in [
             ("there the batch was 0.871x (1 s) and 0.784x (2 s) the compiled",
@@ -935,16 +947,16 @@ QUOTES += [
             ("and 0.953x and 1.51x the compiled peer at",
              "matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core",
              lambda v: f"{v:.3g}")]],
-        *[(text, CLC, f"table.{i}.ratios.{key}", lambda v: f"{v:.2f}") for i in (0, 1) for text, key in [
+        *[(text, CLC_BL, f"table.{i}.ratios.{key}", lambda v: f"{v:.2f}") for i in (0, 1) for text, key in [
             ("`tune`'s default gradient, costs 1.65x (1 s) and 1.55x (2 s) a forward run",
              "adjoint_gradient_over_forward_cpu"),
             ("and the compiled peer's finite differences cost 1.04x and 1.06x as much on one",
              "compiled_fd_gradient_over_ehsjax_adjoint_gradient_cpu"),
             ("vmapped over 4 starts, 1.11x and 1.12x as much per start as the adjoint",
              "compiled_fd_gradient_over_ehsjax_batched_adjoint_gradient_per_start_cpu")]],
-        ("(0.243 against 0.269 s over 1 s)", CLC, f"table.0.rows.{_ADJ_ROW}, 4 starts vmapped (per start).cpu_s",
+        ("(0.243 against 0.269 s over 1 s)", CLC_BL, f"table.0.rows.{_ADJ_ROW}, 4 starts vmapped (per start).cpu_s",
          lambda v: f"{v:.3f}"),
-        ("(0.243 against 0.269 s over 1 s)", CLC,
+        ("(0.243 against 0.269 s over 1 s)", CLC_BL,
          "table.0.rows.compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves).cpu_s",
          lambda v: f"{v:.3f}"),
     ]
@@ -966,6 +978,110 @@ QUOTES += [("docs/certificates.md", text, _RTT, key, fmt) for text, key, fmt in 
     ("the tuned gains within 2.5e-05,", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
 ]] + [("docs/benchmarks.md", "certificates.md#robust-tuning): 67 against 127 s", _RTT, key, lambda v: f"{v:.0f}")
       for key in (_RTT_ADJ + "median_wall_s", _RTT_REV + "median_wall_s")]
+
+# docs/benchmarks.md, "One compiled function per loop", against docs/small_loops.json
+SML = "docs/small_loops.json"
+_SML_ONE, _SML_XLA = "settings.one function per loop (what import ehsjax selects).", "settings.XLA's default threshold, 1 024 bytes."
+_SML_ROWS = [("| `simulate`, 4 s |", "simulate, 4 s"),
+             ("| `sweep`, 64 configurations x 1 s (both devices) |", "sweep, 64 x 1 s"),
+             ("| reverse-mode gradient in 7 gains, 1 s |", "reverse-mode gradient, 1 s"),
+             ("| `ExponentialAdjoint()` gradient in 7 gains, 1 s |", "adjoint gradient, 1 s")]
+
+
+def _sml_row(start: str) -> str:
+    text = (ROOT / "docs/benchmarks.md").read_text(encoding="utf-8")
+    return next((line for line in text.splitlines() if line.startswith(start)), start)
+
+
+QUOTES += [
+    ("docs/benchmarks.md", _sml_row(start), SML, f"{setting}{key}.{m}", fmt)
+    for start, key in _SML_ROWS
+    for setting in (_SML_ONE, _SML_XLA)
+    for m, fmt in (("median_first_call_s", lambda v: f"{v:.2f}"), ("median_warm_cpu_s", lambda v: f"{v:.3g}"))
+] + [
+    ("docs/benchmarks.md", _sml_row(start), SML, f"xla_default_over_chosen.{key}.warm_cpu_s", lambda v: f"{v:.2f}")
+    for start, key in _SML_ROWS
+] + [
+    ("docs/benchmarks.md", text, SML, key, fmt) for text, key, fmt in [
+        ("[`small_loops.json`](small_loops.json) (load average 0.8 at the start)",
+         "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
+        ("the simulation's error signal by at most\n2.3e-11 m", "answers_compared.simulate_error_signal_max_abs_diff_m",
+         lambda v: f"{v:.1e}"),
+        ("the sweep members' steady RMS errors by 2.7e-08 (relative)",
+         "answers_compared.sweep_rms_error_steady_max_relative_diff", lambda v: f"{v:.1e}"),
+        ("reverse-mode gradient by 2.3e-07 and the adjoint's by 5.9e-09 of the largest",
+         "answers_compared.gradient_max_diff_relative_to_largest", lambda v: f"{v:.1e}"),
+        ("reverse-mode gradient by 2.3e-07 and the adjoint's by 5.9e-09 of the largest",
+         "answers_compared.adjoint_gradient_max_diff_relative_to_largest", lambda v: f"{v:.1e}"),
+        ("`simulate` 4.33x, and reverse mode", "xla_default_over_chosen.simulate, 4 s.warm_cpu_s", lambda v: f"{v:.2f}"),
+        ("small steps, 8.44x", "xla_default_over_chosen.reverse-mode gradient, 1 s.warm_cpu_s", lambda v: f"{v:.2f}"),
+        ("A batch of 64 gains least (1.27x)", "xla_default_over_chosen.sweep, 64 x 1 s.warm_cpu_s", lambda v: f"{v:.2f}"),
+        ("mostly batched matrix work, 2.47x", "xla_default_over_chosen.adjoint gradient, 1 s.warm_cpu_s",
+         lambda v: f"{v:.2f}"),
+    ]
+]
+
+
+# docs/benchmarks.md, "Every peer in one run": the current run and its repeat
+_R = "table.{}.ratios."
+_SW = "table.{}.rows.ehsjax sweep (64 configurations, per configuration)."
+_SIM = "table.{}.rows.ehsjax simulate (one configuration)."
+_PEER = "table.{}.rows." + PEER + "."
+_MS = "table.{}.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol within 1e-08 m (64 configurations, per configuration)."
+_F2 = lambda v: f"{v:.2f}"  # noqa: E731
+QUOTES += [
+    ("docs/benchmarks.md", text, kept, key.format(i), fmt) for text, kept, key, fmt, horizons in [
+        ("as it runs one configuration). Load average 1.1 at the start.", CLC,
+         "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}", (None,)),
+        ("sweep costs 1.34x (1 s) and 1.31x (2 s) more per configuration", CLC,
+         _R + "sweep_with_diffrax_dopri8_over_default_per_config_cpu", _F2, (0, 1)),
+        ("`simulate` 0.97x (1 s) and 1.03x (2 s)", CLC, _R + "simulate_with_diffrax_dopri8_over_default_cpu", _F2, (0, 1)),
+        ("Batched, ehsjax is 60x (1 s) and 103x (2 s) cheaper", CLC, _R + "scipy_over_batched_per_config_cpu",
+         lambda v: f"{v:.0f}", (0, 1)),
+        ("throughput is 1.28x (1 s) and 1.54x (2 s) the compiled peer's", CLC,
+         _R + "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2, (0, 1)),
+        ("process per core (0.0259 against 0.0332 CPU s per configuration over 1 s", CLC, _SW + "cpu_s",
+         lambda v: f"{v:.4f}", (0,)),
+        ("process per core (0.0259 against 0.0332 CPU s per configuration over 1 s", CLC, _PEER + "cpu_s",
+         lambda v: f"{v:.4f}", (0,)),
+        ("One `simulate` costs 1.15x (1 s) and 0.87x (2 s) the compiled peer's solve", CLC,
+         _R + "single_over_compiled_cpu", _F2, (0, 1)),
+        ("(0.038 against 0.0332 CPU s over 1 s, 7 401 steps)", CLC, _SIM + "cpu_s", lambda v: f"{v:.3f}", (0,)),
+        ("(0.038 against 0.0332 CPU s over 1 s, 7 401 steps)", CLC, _SIM + "steps",
+         lambda v: f"{v:,.0f}".replace(",", " "), (0,)),
+        ("Reverse mode costs 5.14x (1 s) and 5.35x (2 s) a forward run", CLC, _R + "reverse_gradient_over_forward_cpu",
+         _F2, (0, 1)),
+        ("finite differences cost 1.80x and 2.08x as much", CLC,
+         _R + "compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu", _F2, (0, 1)),
+        ("The continuous adjoint costs 5.38x (1 s) and\n  3.38x (2 s) a forward run", CLC,
+         _R + "adjoint_gradient_over_forward_cpu", _F2, (0, 1)),
+        ("the peer's finite differences 1.72x and 3.29x as", CLC,
+         _R + "compiled_fd_gradient_over_ehsjax_adjoint_gradient_cpu", _F2, (0, 1)),
+        ("vmapped over 4 starts 2.07x and 2.19x as much per", CLC,
+         _R + "compiled_fd_gradient_over_ehsjax_batched_adjoint_gradient_per_start_cpu", _F2, (0, 1)),
+        ("Forward mode costs 9.59x and 9.55x.", CLC, _R + "forward_mode_gradient_over_forward_cpu", _F2, (0, 1)),
+        ("answered rtol\n  1e-7 (at 1e-6 the worst checked configuration was 2.5e-08 m off)", CLC,
+         _MS + "worst_error_of_the_checked_by_rtol_m.1e-06", lambda v: f"{v:.1e}", (0,)),
+        ("answered rtol\n  1e-7 (at 1e-6", CLC, _MS + "rtol", lambda v: f"{v:.0e}".replace("e-0", "e-"), (0,)),
+        ("4 816 steps\n  per configuration over 1 s, median, instead of 7 466 at the default", CLC,
+         _MS + "steps_per_config_median", lambda v: f"{v:,.0f}".replace(",", " "), (0,)),
+        ("4 816 steps\n  per configuration over 1 s, median, instead of 7 466 at the default", CLC,
+         _SW + "steps_per_config_median", lambda v: f"{v:,.0f}".replace(",", " "), (0,)),
+        ("machine is then 1.59x the compiled peer's over 1 s and 2.37x over 2 s", CLC,
+         _R + "matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core", _F2, (0, 1)),
+        ("[`closed_loop_cost_repeat.json`](closed_loop_cost_repeat.json) (load average\n  1.2 at its start)", CLC_REP,
+         "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}", (None,)),
+        ("compiled peer took 0.0443 CPU s over 1 s", CLC_REP, _PEER + "cpu_s", lambda v: f"{v:.4f}", (0,)),
+        ("the sweep 0.0411\n  per configuration", CLC_REP, _SW + "cpu_s", lambda v: f"{v:.4f}", (0,)),
+        ("There the batch's throughput was 1.08x (1 s) and\n  1.06x (2 s) the compiled peer's", CLC_REP,
+         _R + "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2, (0, 1)),
+        ("63x and 43x scipy's", CLC_REP, _R + "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}", (0, 1)),
+        ("one `simulate` 1.87x and\n  1.13x the compiled peer", CLC_REP, _R + "single_over_compiled_cpu", _F2, (0, 1)),
+        ("finite differences 2.75x and 1.71x\n  reverse mode", CLC_REP,
+         _R + "compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu", _F2, (0, 1)),
+    ] for i in horizons
+]
+
 
 def _value(kept: str, key: str):
     path = ROOT / kept
@@ -1007,3 +1123,12 @@ def test_each_quoted_number_equals_its_kept_file(doc, quoted, kept, key, fmt):
 def test_every_kept_file_named_here_exists():
     for _, _, kept, _, _ in QUOTES:
         assert (ROOT / kept).exists(), kept
+
+
+def test_the_every_peer_table_is_its_kept_files_rendering():
+    out = subprocess.run([sys.executable, "benchmarks/closed_loop_cost.py", "--render", CLC], cwd=ROOT,
+                         capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    text = (ROOT / "docs/benchmarks.md").read_text(encoding="utf-8")
+    missing = [line for line in out.stdout.splitlines() if line.strip() and line not in text]
+    assert not missing, f"docs/benchmarks.md lacks these lines of {CLC}'s table: {missing}"
