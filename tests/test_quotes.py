@@ -794,6 +794,10 @@ QUOTES += [
 ]
 
 
+QUOTES.append(("docs/sweeps-and-tuning.md", "`ehsjax tune` takes 1.3x less time with it", TUNE_T,
+               "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"))
+
+
 # docs/benchmarks.md, "XLA's CPU emitters", against docs/cpu_emitters.json
 EMI = "docs/cpu_emitters.json"
 _EL, _EM = "settings.LLVM IR emitters (what import ehsjax selects).", "settings.MLIR emitters (XLA's default)."

@@ -191,14 +191,15 @@ def tune(
 
     `adjoint`: how the gradient of the continuous rollout is computed. The default
     (None: `ExponentialAdjoint()`) solves the loop's continuous adjoint backwards along
-    the forward solve ([`ExponentialAdjoint`][ehsjax.ExponentialAdjoint]), in about 1.5-1.9x a
-    forward run; it approximates the loop's gradient, to an accuracy that depends on the
-    loop (within about 1e-4 of the largest sensitivity over steady windows of 1 s and
-    more, up to about 0.5 % where a signal crosses a saturation or switch inside an
-    adjoint step; measured on the benchmarks page). `diffrax.RecursiveCheckpointAdjoint()`
-    differentiates through the solver's steps in reverse mode instead: the exact gradient
-    of the computed rollout, about 6-7x a forward run; any other diffrax adjoint is passed
-    to the solve. It does not apply to `sampled` (reverse mode through the sample scan).
+    the forward solve ([`ExponentialAdjoint`][ehsjax.ExponentialAdjoint]), in about 3-7x a
+    forward run, as much as reverse mode, with a program that compiles faster; it
+    approximates the loop's gradient, to an accuracy that depends on the loop (within
+    about 1e-4 of the largest sensitivity over steady windows of 1 s and more, up to
+    about 0.5 % where a signal crosses a saturation or switch inside an adjoint step;
+    measured on the benchmarks page). `diffrax.RecursiveCheckpointAdjoint()`
+    differentiates through the solver's steps in reverse mode instead: the exact
+    gradient of the computed rollout, about 5x a forward run; any other diffrax adjoint
+    is passed to the solve. It does not apply to `sampled` (reverse mode through the sample scan).
 
     **Returns:** a [`TuneResult`][] with the gains, the history (cost, steady RMS
     error, observer-margin ceiling, rejections and non-finite gradients of finite

@@ -62,9 +62,10 @@ def add_arguments(p):
     p.add_argument("--tracking-term", default="ise", choices=("ise", "iae", "itae"),
                    help="tracking term of the cost over the steady window (CostWeights.tracking_term)")
     p.add_argument("--gradient", default="adjoint", choices=("adjoint", "reverse"),
-                   help="adjoint (default): the loop's continuous adjoint (ehsjax.ExponentialAdjoint, about 1.5-1.9x a "
-                        "forward run, approximate); reverse: reverse mode through the solver's steps (exact for the "
-                        "computed rollout, about 6-7x a forward run)")
+                   help="adjoint (default): the loop's continuous adjoint (ehsjax.ExponentialAdjoint, approximate; "
+                        "about 3-7x a forward run, as much as reverse mode, and quicker to compile); reverse: "
+                        "reverse mode through the solver's steps (exact for the computed rollout, about 5x a forward "
+                        "run)")
     p.add_argument("--adjoint-dt", type=float, default=None,
                    help="longest step of --gradient adjoint [s] (default 2.5e-4)")
     p.add_argument("--no-evaluate", action="store_true", help="skip the held-out / perturbed-plant table")
