@@ -794,6 +794,8 @@ QUOTES += [
 ]
 
 
+QUOTES.append(("README.md", "operation, which makes one configuration's run about 4x cheaper", "docs/small_loops.json",
+               "xla_default_over_chosen.simulate, 4 s.warm_cpu_s", lambda v: f"{v:.0f}"))
 QUOTES.append(("docs/sweeps-and-tuning.md", "`ehsjax tune` takes 1.3x less time with it", TUNE_T,
                "reverse_over_adjoint_wall", lambda v: f"{v:.1f}"))
 
