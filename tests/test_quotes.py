@@ -707,7 +707,8 @@ QUOTES += [("docs/own-plant.md", text, DR, key, fmt) for text, key, fmt in [
 ]]
 
 # docs/benchmarks.md, "The loop's continuous adjoint", against docs/adjoint_gradient.json and docs/adjoint_accuracy.json
-ADJ, ACC = "docs/adjoint_gradient.json", "docs/adjoint_accuracy.json"
+ADJ, ACC = "docs/adjoint_gradient_before_loops.json", "docs/adjoint_accuracy.json"  # ADJ: before one function per loop
+ADJ_NOW = "docs/adjoint_gradient.json"
 _AH = "horizons.{} s.rows.{}."
 _A1, _A2 = "adjoint, dt 250 us", "adjoint, dt 125 us"
 
@@ -771,7 +772,7 @@ QUOTES += [
     for text, f in [("load average 1.4 at the start: Dopri8 at rtol", ACC)]
 ] + [
     ("docs/benchmarks.md", text, ADJ, key, fmt) for text, key, fmt in [
-        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 1.2 at",
+        ("[`adjoint_gradient_before_loops.json`](adjoint_gradient_before_loops.json)\n(load average 1.2 at its start",
          "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
         ("run, against 6.44x and 6.84x for reverse mode", _AH.format(1, "reverse") + "over_forward_cpu",
          lambda v: f"{v:.2f}"),
@@ -1105,7 +1106,48 @@ QUOTES += [
 ]
 
 
-def _value(kept: str, key: str):
+# docs/benchmarks.md, "The loop's continuous adjoint", the current run (docs/adjoint_gradient.json)
+_ADJ_NOW_ROWS = [
+    ('| the cost alone (forward) | 0.0285 (0.0284) | 1 | | 0.164 (0.137) | 1 | |', 'forward', ('cpu_s', 'wall_s')),
+    ('| reverse mode through the solver | 0.140 (0.140) | 4.91 | 1.3e-05 | 0.727 (0.726) | 4.42 | 7.3e-05 |', 'reverse', ('cpu_s', 'wall_s', 'over_forward_cpu', 'max_diff_vs_central_differences_relative_to_largest')),
+    ('| `ExponentialAdjoint()` (dt 2.5e-4 s) | 0.108 (0.0806) | 3.77 | 9.6e-05 | 0.552 (0.442) | 3.36 | 1.5e-04 |', 'adjoint, dt 250 us', ('cpu_s', 'wall_s', 'over_forward_cpu', 'max_diff_vs_central_differences_relative_to_largest')),
+    ('| `ExponentialAdjoint(1.25e-4)` | 0.189 (0.134) | 6.64 | 1.8e-05 | 0.739 (0.534) | 4.50 | 7.8e-05 |', 'adjoint, dt 125 us', ('cpu_s', 'wall_s', 'over_forward_cpu', 'max_diff_vs_central_differences_relative_to_largest')),
+    ('| `ExponentialAdjoint(block=10**9)` (one block) | 0.174 (0.127) | 6.09 | 9.6e-05 | 0.659 (0.497) | 4.01 | 1.5e-04 |', 'adjoint, dt 250 us, one block', ('cpu_s', 'wall_s', 'over_forward_cpu', 'max_diff_vs_central_differences_relative_to_largest')),
+    ('| reverse mode, 16 starts vmapped, per start | 0.133 | | | 0.594 | | |', 'reverse, 16 starts', ('cpu_s_per_start',)),
+    ('| `ExponentialAdjoint()`, 16 starts vmapped, per start | 0.126 | | | 0.538 | | |', 'adjoint, dt 250 us, 16 starts', ('cpu_s_per_start',)),
+    ('| compiled peer: one-sided finite differences (8 LSODA solves) | 0.278 | | | 1.19 | | |', 'compiled peer: one-sided finite-difference gradient in 7 gains (8 LSODA solves)', ('cpu_s',)),
+]
+_AN = "horizons.{} s.rows."
+_AN1, _ANR, _AN16 = _AN + "adjoint, dt 250 us.", _AN + "reverse.", _AN + "adjoint, dt 250 us, 16 starts."
+_ANFD = _AN + _FD + "."
+QUOTES += [
+    ("docs/benchmarks.md", row, ADJ_NOW, _AH.format(h, name) + key, _ADJ_FMT.get(key, _cpu_wall))
+    for row, name, keys in _ADJ_NOW_ROWS for h in (1, 2) for key in keys
+] + [
+    ("docs/benchmarks.md", text, ADJ_NOW, key.format(h), fmt) for text, key, fmt, hs in [
+        ("[`adjoint_gradient.json`](adjoint_gradient.json) (load average 0.3 at", "machine.load_average_1_5_15_min_at_start.0",
+         lambda v: f"{v:.1f}", (None,)),
+        ("the adjoint costs 3.77x (1 s) and 3.36x (2 s) a forward", _AN1 + "over_forward_cpu", _F2, (1, 2)),
+        ("run, reverse mode 4.91x and 4.42x", _ANR + "over_forward_cpu", _F2, (1, 2)),
+    ] for h in hs
+] + [
+    ("docs/benchmarks.md", text, ADJ_NOW, (a.format(h), b.format(h)), fmt) for text, a, b, fmt, hs in [
+        ("the adjoint is 1.30x and 1.32x cheaper", _ANR + "cpu_s", _AN1 + "cpu_s", _F2, (1, 2)),
+        ("finite differences on one core cost 2.59x (1 s) and 2.16x", _ANFD + "cpu_s", _AN1 + "cpu_s", _F2, (1, 2)),
+        ("1.99x and 1.64x as much as reverse mode", _ANFD + "cpu_s", _ANR + "cpu_s", _F2, (1, 2)),
+        ("2.21x and 2.22x as much as the adjoint per start", _ANFD + "cpu_s", _AN16 + "cpu_s_per_start", _F2, (1, 2)),
+        ("took 4.3x as long over 2 s as over\n1 s", _ANFD.format(2) + "cpu_s", _ANFD.format(1) + "cpu_s",
+         lambda v: f"{v:.1f}", (None,)),
+    ] for h in hs
+] + [
+    ("docs/benchmarks.md", "5.1 s for the adjoint against 7.5 s for\n  reverse mode", ADJ_NOW, _AH.format(1, name) + "first_call_s",
+     lambda v: f"{v:.1f}") for name in ("adjoint, dt 250 us", "reverse")
+]
+
+
+def _value(kept: str, key):
+    if isinstance(key, tuple):  # a ratio the document states: (numerator key, denominator key)
+        return _value(kept, key[0]) / _value(kept, key[1])
     path = ROOT / kept
     if key.startswith("output:"):  # a regex over a notebook's stored cell outputs
         nb = json.loads(path.read_text(encoding="utf-8"))
