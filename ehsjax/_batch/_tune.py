@@ -192,7 +192,7 @@ def tune(
     `adjoint`: how the gradient of the continuous rollout is computed. The default
     (None: `ExponentialAdjoint()`) solves the loop's continuous adjoint backwards along
     the forward solve ([`ExponentialAdjoint`][ehsjax.ExponentialAdjoint]), in about 3-7x a
-    forward run, as much as reverse mode, with a program that compiles faster; it
+    forward run, at most about as much as reverse mode, in a program that compiles faster; it
     approximates the loop's gradient, to an accuracy that depends on the loop (within
     about 1e-4 of the largest sensitivity over steady windows of 1 s and more, up to
     about 0.5 % where a signal crosses a saturation or switch inside an adjoint step;

@@ -63,9 +63,9 @@ def add_arguments(p):
                    help="tracking term of the cost over the steady window (CostWeights.tracking_term)")
     p.add_argument("--gradient", default="adjoint", choices=("adjoint", "reverse"),
                    help="adjoint (default): the loop's continuous adjoint (ehsjax.ExponentialAdjoint, approximate; "
-                        "about 3-7x a forward run, as much as reverse mode, and quicker to compile); reverse: "
-                        "reverse mode through the solver's steps (exact for the computed rollout, about 5x a forward "
-                        "run)")
+                        "about 3-7x a forward run, at most about as much as reverse mode, quicker to compile); "
+                        "reverse: reverse mode through the solver's steps (exact for the computed rollout, about 5x a "
+                        "forward run)")
     p.add_argument("--adjoint-dt", type=float, default=None,
                    help="longest step of --gradient adjoint [s] (default 2.5e-4)")
     p.add_argument("--no-evaluate", action="store_true", help="skip the held-out / perturbed-plant table")
