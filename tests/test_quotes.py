@@ -992,7 +992,7 @@ _RTT_REV, _RTT_ADJ = ("settings.reverse mode (adjoint=RecursiveCheckpointAdjoint
                       "settings.continuous adjoint (adjoint=None, the default).")
 QUOTES += [("docs/certificates.md", text, _RTT, key, fmt) for text, key, fmt in [
     ("average 1.0 at the start; another machine", "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-    ("compare within it): 67.1 s", _RTT_ADJ + "median_wall_s", lambda v: f"{v:.1f}"),
+    ("[Benchmarks](benchmarks.md#one-compiled-function-per-loop)): 67.1 s", _RTT_ADJ + "median_wall_s", lambda v: f"{v:.1f}"),
     ("wall with the adjoint against 127.0 s in reverse mode", _RTT_REV + "median_wall_s", lambda v: f"{v:.1f}"),
     ("(of it the tuning itself 57.6 against 114.0 s)", _RTT_ADJ + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
     ("(of it the tuning itself 57.6 against 114.0 s)", _RTT_REV + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
