@@ -992,14 +992,16 @@ _RTT_REV, _RTT_ADJ = ("settings.reverse mode (adjoint=RecursiveCheckpointAdjoint
                       "settings.continuous adjoint (adjoint=None, the default).")
 QUOTES += [("docs/certificates.md", text, _RTT, key, fmt) for text, key, fmt in [
     ("average 1.0 at the start; another machine", "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),
-    ("[Benchmarks](benchmarks.md#one-compiled-function-per-loop)): 67.1 s", _RTT_ADJ + "median_wall_s", lambda v: f"{v:.1f}"),
-    ("wall with the adjoint against 127.0 s in reverse mode", _RTT_REV + "median_wall_s", lambda v: f"{v:.1f}"),
-    ("(of it the tuning itself 57.6 against 114.0 s)", _RTT_ADJ + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
-    ("(of it the tuning itself 57.6 against 114.0 s)", _RTT_REV + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
+    ("52.1 s wall with the adjoint against 78.1 s in reverse mode", _RTT_ADJ + "median_wall_s", lambda v: f"{v:.1f}"),
+    ("52.1 s wall with the adjoint against 78.1 s in reverse mode", _RTT_REV + "median_wall_s", lambda v: f"{v:.1f}"),
+    ("42.6 against 64.9 s)", _RTT_ADJ + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
+    ("42.6 against 64.9 s)", _RTT_REV + "runs.0.tune_wall_time_s", lambda v: f"{v:.1f}"),
     ("The cost histories agree within 3.1e-06 (relative)", "largest_relative_difference_of_the_cost_histories",
      lambda v: f"{v:.1e}"),
-    ("the tuned gains within 2.5e-05,", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
-]] + [("docs/benchmarks.md", "certificates.md#robust-tuning): 67 against 127 s", _RTT, key, lambda v: f"{v:.0f}")
+    ("the tuned\ngains within 2.5e-05,", "largest_relative_difference_of_the_tuned_gains", lambda v: f"{v:.1e}"),
+]] + [("docs/certificates.md", "two took 67.1 s and 127.0 s.", "docs/robust_tune_timing_before_loops.json", key,
+       lambda v: f"{v:.1f}") for key in (_RTT_ADJ + "median_wall_s", _RTT_REV + "median_wall_s")
+] + [("docs/benchmarks.md", "certificates.md#robust-tuning): 52 against 78 s", _RTT, key, lambda v: f"{v:.0f}")
       for key in (_RTT_ADJ + "median_wall_s", _RTT_REV + "median_wall_s")]
 
 # docs/benchmarks.md, "One compiled function per loop", against docs/small_loops.json
