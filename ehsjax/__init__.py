@@ -59,9 +59,7 @@ def _cpu_flags() -> None:
     low, high = _LEGACY_EMITTERS_KNOWN
     if "xla_cpu_use_fusion_emitters" not in flags and low <= _jaxlib_version() < high:
         extra.append("--xla_cpu_use_fusion_emitters=false")
-    flags = _with_small_loops(flags)
-    if extra or flags != _os.environ.get("XLA_FLAGS", ""):
-        _os.environ["XLA_FLAGS"] = " ".join([flags, *extra]).strip()
+    _os.environ["XLA_FLAGS"] = " ".join([_with_small_loops(flags), *extra]).strip()
 
 
 def _with_small_loops(flags: str) -> str:

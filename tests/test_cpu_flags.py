@@ -14,13 +14,19 @@ import ehsjax
 CHILD = "import os, ehsjax, jax.numpy as jnp; print(os.environ.get('XLA_FLAGS', '')); print(float(jnp.ones(3).sum()))"
 
 
-def _flags_after_import(xla_flags: str | None) -> str:
+def _child(code: str, xla_flags: str | None) -> list[str]:
+    """The stdout lines of `code` run in a fresh process with `XLA_FLAGS` set to `xla_flags`
+    (unset for None) and no `EHSJAX_HOST_DEVICES`."""
     env = {k: v for k, v in os.environ.items() if k not in ("XLA_FLAGS", "EHSJAX_HOST_DEVICES")}
     if xla_flags is not None:
         env["XLA_FLAGS"] = xla_flags
-    out = subprocess.run([sys.executable, "-c", CHILD], env=env, capture_output=True, text=True, timeout=300)
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert out.returncode == 0, out.stderr[-2000:]
-    flags, total = out.stdout.strip().splitlines()[-2:]
+    return out.stdout.strip().splitlines()
+
+
+def _flags_after_import(xla_flags: str | None) -> str:
+    flags, total = _child(CHILD, xla_flags)[-2:]
     assert float(total) == 3.0
     return flags
 
@@ -56,12 +62,7 @@ LOOP_CHILD = ("import ehsjax, jax, jax.numpy as jnp\n"
 
 
 def _loop_is_one_function(xla_flags: str | None) -> bool:
-    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
-    if xla_flags is not None:
-        env["XLA_FLAGS"] = xla_flags
-    out = subprocess.run([sys.executable, "-c", LOOP_CHILD], env=env, capture_output=True, text=True, timeout=300)
-    assert out.returncode == 0, out.stderr[-2000:]
-    return out.stdout.strip().splitlines()[-1] == "True"
+    return _child(LOOP_CHILD, xla_flags)[-1] == "True"
 
 
 def test_a_fresh_import_compiles_a_large_loop_as_one_function():
