@@ -1146,6 +1146,63 @@ QUOTES += [
      lambda v: f"{v:.1f}") for name in ("adjoint, dt 250 us", "reverse")
 ]
 
+H2H, H2H_BEFORE, H2H_SINE = "docs/head_to_head.json", "docs/head_to_head_before.json", "docs/head_to_head_sine_only.json"
+_HW, _HC = "horizons.{}.peer_over_sweep_wall.{}", "horizons.{}.peer_over_sweep_cpu.median"
+
+
+def _exp1(v):
+    return f"{v:.1e}".replace("e-0", "e-")
+
+
+def _spaced(v):
+    return f"{v:,.0f}".replace(",", " ")
+
+
+_H2H_ROWS = [
+    (H2H_BEFORE, "| before ([`head_to_head_before.json`](head_to_head_before.json)) | 5 | 1.28 (1.24-1.32) | 1.19 "
+                 "(1.19-1.21) | 0.0154 / 0.0199 |"),
+    (H2H_SINE, "| the reference's sine as arithmetic ([`head_to_head_sine_only.json`](head_to_head_sine_only.json)) | 5 "
+               "| 1.44 (1.08-1.76) | 1.32 (1.24-1.37) | 0.0181 / 0.0294 |"),
+    (H2H, "| and the stages padded to 16 (the package now, [`head_to_head.json`](head_to_head.json)) | 7 | 1.54 "
+          "(1.45-1.79) | 1.41 (1.07-1.54) | 0.0207 / 0.0311 |"),
+]
+QUOTES += [("docs/benchmarks.md", row, kept, _HW.format(h, stat), lambda v: f"{v:.2f}")
+           for kept, row in _H2H_ROWS for h in (0, 1) for stat in ("median", "min", "max")]
+QUOTES += [("docs/benchmarks.md", row, kept, f"horizons.0.per_config_wall_s.{who}", lambda v: f"{v:.3g}")
+           for kept, row in _H2H_ROWS for who in ("sweep", "peer")]
+QUOTES += [("docs/benchmarks.md", row, kept, "settings.rounds", str) for kept, row in _H2H_ROWS]
+QUOTES += [("docs/benchmarks.md", text, kept, key, fmt) for text, kept, key, fmt in [
+    ("configuration: they agree within 2.7e-9 m (median 6.7e-10 m over 1 s), every run", H2H,
+     "horizons.0.agreement.max_abs_e_peer_minus_e_ehsjax_m", _exp1),
+    ("configuration: they agree within 2.7e-9 m (median 6.7e-10 m over 1 s), every run", H2H,
+     "horizons.0.agreement.median_m", _exp1),
+    ("configuration over 1 s in the first, 0.0294 and 0.0311 in the others); the", H2H_SINE,
+     "horizons.0.per_config_wall_s.peer", lambda v: f"{v:.3g}"),
+    ("configuration over 1 s in the first, 0.0294 and 0.0311 in the others); the", H2H,
+     "horizons.0.per_config_wall_s.peer", lambda v: f"{v:.3g}"),
+    ("- The machine was slower in the later runs (the peer 0.0199 wall s per", H2H_BEFORE,
+     "horizons.0.per_config_wall_s.peer", lambda v: f"{v:.3g}"),
+    ("within 7 %; in the later two, single rounds strayed (1.08 and 1.07), which the", H2H_SINE,
+     _HW.format(0, "min"), lambda v: f"{v:.2f}"),
+    ("within 7 %; in the later two, single rounds strayed (1.08 and 1.07), which the", H2H,
+     _HW.format(1, "min"), lambda v: f"{v:.2f}"),
+    ("- Per machine the sweep's throughput is now 1.54x the compiled peer's over 1 s", H2H,
+     _HW.format(0, "median"), lambda v: f"{v:.2f}"),
+    ("and 1.41x over 2 s (1.28x and 1.19x before). The CPU-second ratios of the same", H2H,
+     _HW.format(1, "median"), lambda v: f"{v:.2f}"),
+    ("and 1.41x over 2 s (1.28x and 1.19x before). The CPU-second ratios of the same", H2H_BEFORE,
+     _HW.format(0, "median"), lambda v: f"{v:.2f}"),
+    ("and 1.41x over 2 s (1.28x and 1.19x before). The CPU-second ratios of the same", H2H_BEFORE,
+     _HW.format(1, "median"), lambda v: f"{v:.2f}"),
+    ("rounds (the sweep's process time against the workers' summed) are 1.56x and", H2H, _HC.format(0),
+     lambda v: f"{v:.2f}"),
+    ("  1.40x.", H2H, _HC.format(1), lambda v: f"{v:.2f}"),
+    ("2 s (1.41x). Each run's answers are within rounding of the others' (the sweep's", H2H,
+     _HW.format(1, "median"), lambda v: f"{v:.2f}"),
+    ("steps per configuration 7 464 to 7 471 over 1 s, median).", H2H_SINE, "horizons.0.sweep_steps_median", _spaced),
+    ("steps per configuration 7 464 to 7 471 over 1 s, median).", H2H, "horizons.0.sweep_steps_median", _spaced),
+]]
+
 
 def _value(kept: str, key):
     if isinstance(key, tuple):  # a ratio the document states: (numerator key, denominator key)

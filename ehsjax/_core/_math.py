@@ -7,11 +7,13 @@ through a zero crossing would be infinite or NaN, and an adaptive solver would s
 non-Lipschitz right-hand side. Each function below equals the exact one away from a
 small, explicitly named neighbourhood of zero and is infinitely differentiable
 everywhere, so values and derivatives stay consistent (finite differences agree
-with autodiff).
+with autodiff). `sincos` is the sine and cosine of the references in a form XLA
+vectorises.
 """
 
 from __future__ import annotations
 
+import math
 from fractions import Fraction
 
 import jax
@@ -40,6 +42,46 @@ def signed_sqrt(dp, dp_lam):
     `|dp| >> dp_lam`, slope `1/sqrt(dp_lam)` at zero (a laminar orifice), smooth.
     """
     return dp * jax.lax.rsqrt(jnp.sqrt(dp * dp + dp_lam * dp_lam))  # (.)^(-1/4) without `pow`
+
+
+# pi/2 in three parts (fdlibm's pio2_1, pio2_2, pio2_2t): the first two have 33 significant
+# bits, so `k * part` is exact for |k| < 2^20, and the sum equals pi/2 to about 1e-32.
+_PIO2 = (1.57079632673412561417e+00, 6.07710050630396597660e-11, 2.02226624879595063154e-21)
+_SIN_TAYLOR = tuple((-1.0) ** j / math.factorial(2 * j + 1) for j in range(8))  # r^1 .. r^15
+_COS_TAYLOR = tuple((-1.0) ** j / math.factorial(2 * j) for j in range(9))  # r^0 .. r^16
+
+
+def _even_series(r2, coefficients):
+    acc = coefficients[-1]
+    for c in reversed(coefficients[:-1]):
+        acc = c + r2 * acc
+    return acc
+
+
+def sincos(x):
+    """`(sin x, cos x)` of float64 `x`, within 2.3e-16 of libm's for `|x| <= 1e6`
+    (`tests/test_reference.py`), from multiplications, additions and selections only.
+
+    XLA's CPU backend calls libm once per element for float64 `sin` and `cos`, and its
+    fusion copies such an operation into each consumer: the reference of the paper's loop
+    cost five libm calls per evaluation of the right-hand side, about a tenth of a
+    64-configuration sweep (`docs/benchmarks.md`, "The sweep against the compiled peer,
+    round by round"). This form
+    vectorises. The argument is reduced to `r = x - k pi/2`, `|r| <= pi/4`, with pi/2 in
+    three parts (exact products for `|k| < 2^20`, i.e. `|x|` up to about 1.6e6), then
+    Taylor series to degree 15 and 16 (truncation below 5e-17 on `|r| <= pi/4`), and the
+    quadrant `k mod 4` picks signs and roles. `k` is piecewise constant, so derivatives
+    are the series' own: within 1.5e-15 of `cos` and `-sin`.
+    """
+    k = jnp.round(x * (2.0 / math.pi))
+    r = ((x - k * _PIO2[0]) - k * _PIO2[1]) - k * _PIO2[2]
+    r2 = r * r
+    s = r * _even_series(r2, _SIN_TAYLOR)
+    c = _even_series(r2, _COS_TAYLOR)
+    q = k - 4.0 * jnp.floor(0.25 * k)  # k mod 4, in {0, 1, 2, 3}
+    sin = jnp.where(q == 0, s, jnp.where(q == 1, c, jnp.where(q == 2, -s, -c)))
+    cos = jnp.where(q == 0, c, jnp.where(q == 1, -s, jnp.where(q == 2, -c, s)))
+    return sin, cos
 
 
 def check_iota(p: int, q: int) -> Fraction:

@@ -13,6 +13,7 @@ import jax.numpy as jnp
 import numpy as np
 from jaxtyping import Array, Float
 
+from ._math import sincos
 from ._validate import check_finite, check_positive, check_real, concrete
 
 # Highest reference frequency `check_reference` accepts by default [Hz]. The EHS's
@@ -113,8 +114,9 @@ class SineSumReference(AbstractReference):
     def __call__(self, t) -> tuple[Array, Array, Array]:
         """Return `(x1d, x1d', x1d'')` at time `t`."""
         w = 2.0 * math.pi * self.frequency_hz
-        arg = w * t + self.phase
-        s, c = jnp.sin(arg), jnp.cos(arg)
+        # The angle in turns, less its whole turns: `sincos` then sees |x| <= pi at any t.
+        turns = self.frequency_hz * t + self.phase / (2.0 * math.pi)
+        s, c = sincos(2.0 * math.pi * (turns - jnp.round(turns)))
         x = self.offset + jnp.sum(self.amplitude * s)
         dx = jnp.sum(self.amplitude * w * c)
         ddx = -jnp.sum(self.amplitude * w * w * s)

@@ -15,18 +15,33 @@ import jax.tree_util as jtu
 import numpy as np
 
 
+# The stage axis is padded with zero stages to a multiple of this: XLA's CPU code for a
+# weighted sum over a contiguous last axis is faster when that axis fills whole vector
+# registers (8 float64 lanes with AVX-512; Dopri8's 14 stages become 16; docs/benchmarks.md,
+# "The sweep against the compiled peer, round by round"). The zero stages carry zero weight
+# everywhere, so every sum is the same arithmetic plus zeros.
+_LANES = 8
+
+
+def _padded(n: int) -> int:
+    return -(-n // _LANES) * _LANES
+
+
 @functools.cache
 def _coefficients(base: type) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The full lower-triangular `a`, the nodes `c` and the error weights of `base`'s tableau."""
+    """`a` (lower-triangular, one row per stage, its columns padded to `_padded(stages)`), the
+    nodes `c` and the error weights (padded alike) of `base`'s tableau."""
     tab = base.tableau
     if not (tab.fsal and tab.ssal and tab.c1 == 0.0):
         raise ValueError(f"{base.__name__}: a state-major solver needs a first-same-as-last, "
                          "solution-same-as-last explicit tableau")
     s = tab.num_stages
-    a = np.zeros((s, s))
+    a = np.zeros((s, _padded(s)))
     for i, row in enumerate(tab.a_lower):
         a[i + 1, : i + 1] = row
-    return a, np.concatenate([[tab.c1], tab.c]), np.asarray(tab.b_error)
+    b_error = np.zeros(_padded(s))
+    b_error[:s] = tab.b_error
+    return a, np.concatenate([[tab.c1], tab.c]), b_error
 
 
 def _stage_sum(k, w):
@@ -54,7 +69,7 @@ class _StateMajorERK(diffrax.AbstractERK):
         evaluate_first = eqxi.unvmap_any(first_step | made_jump)
         f0 = jtu.tree_map(lambda x: jnp.where(evaluate_first, jnp.zeros_like(x), x), f0)
         k0, treedef = jtu.tree_flatten(terms.prod(f0, control))
-        ks = [jnp.zeros(k.shape + (n_stages,), k.dtype).at[..., 0].set(k) for k in k0]
+        ks = [jnp.zeros(k.shape + (a_np.shape[1],), k.dtype).at[..., 0].set(k) for k in k0]
         a, c = jnp.asarray(a_np), jnp.asarray(c_np)
 
         def stage(val):
@@ -101,15 +116,17 @@ class StateMajorInterpolation(diffrax.AbstractLocalInterpolation):
         empty = span == 0
         s = jnp.where(empty, 0.0, (t0 - self.t0) / jnp.where(empty, 1.0, span))
         w = jax.vmap(jnp.polyval, in_axes=(0, None))(jnp.asarray(_DOPRI8_DENSE, s.dtype), s) * s
-        return jtu.tree_map(lambda y, k: y + _stage_sum(k, w), self.y0, self.k)
+        return jtu.tree_map(lambda y, k: y + _stage_sum(k, jnp.pad(w, (0, k.shape[-1] - w.shape[0]))), self.y0,
+                            self.k)
 
 
-def _stage_major_dense(interpolation):
-    """`interpolation` (a diffrax solver's, which takes stages first) fed state-major stages:
-    one transposition per step instead of one per stage."""
+def _stage_major_dense(interpolation, n_stages: int):
+    """`interpolation` (a diffrax solver's, which takes stages first) fed state-major stages
+    (less the padding): one transposition per step instead of one per stage."""
 
     def make(*, t0, t1, y0, y1, k):
-        return interpolation(t0=t0, t1=t1, y0=y0, y1=y1, k=jtu.tree_map(lambda x: jnp.moveaxis(x, -1, 0), k))
+        return interpolation(t0=t0, t1=t1, y0=y0, y1=y1,
+                             k=jtu.tree_map(lambda x: jnp.moveaxis(x[..., :n_stages], -1, 0), k))
 
     return make
 
@@ -117,7 +134,8 @@ def _stage_major_dense(interpolation):
 class StateMajorDopri8(_StateMajorERK):
     """Dormand-Prince's 8(7) method (diffrax.Dopri8's tableau, embedded error estimate,
     first-same-as-last stage and dense output) with the stages of each state leaf stored
-    along a new last axis instead of a new first one. ehsjax's default solver.
+    along a new last axis instead of a new first one, padded with zero stages to 16.
+    ehsjax's default solver.
 
     One step equals diffrax.Dopri8's to rounding, and whole solves agree within their
     tolerance (where the error estimate is at the level of rounding the two step
@@ -151,7 +169,8 @@ class StateMajorTsit5(_StateMajorERK):
 
     base: ClassVar[type] = diffrax.Tsit5
     tableau: ClassVar[diffrax.ButcherTableau] = diffrax.Tsit5.tableau
-    interpolation_cls: ClassVar = staticmethod(_stage_major_dense(diffrax.Tsit5.interpolation_cls))
+    interpolation_cls: ClassVar = staticmethod(_stage_major_dense(diffrax.Tsit5.interpolation_cls,
+                                                                   diffrax.Tsit5.tableau.num_stages))
 
 
 class StateMajorDopri5(_StateMajorERK):
@@ -161,7 +180,8 @@ class StateMajorDopri5(_StateMajorERK):
 
     base: ClassVar[type] = diffrax.Dopri5
     tableau: ClassVar[diffrax.ButcherTableau] = diffrax.Dopri5.tableau
-    interpolation_cls: ClassVar = staticmethod(_stage_major_dense(diffrax.Dopri5.interpolation_cls))
+    interpolation_cls: ClassVar = staticmethod(_stage_major_dense(diffrax.Dopri5.interpolation_cls,
+                                                                   diffrax.Dopri5.tableau.num_stages))
 
 
 class StateMajorBosh3(_StateMajorERK):
@@ -171,4 +191,5 @@ class StateMajorBosh3(_StateMajorERK):
 
     base: ClassVar[type] = diffrax.Bosh3
     tableau: ClassVar[diffrax.ButcherTableau] = diffrax.Bosh3.tableau
-    interpolation_cls: ClassVar = staticmethod(_stage_major_dense(diffrax.Bosh3.interpolation_cls))
+    interpolation_cls: ClassVar = staticmethod(_stage_major_dense(diffrax.Bosh3.interpolation_cls,
+                                                                   diffrax.Bosh3.tableau.num_stages))
