@@ -152,6 +152,10 @@ def main(argv=None):
             ap.error(f"--t1: every horizon must be > 0; got {t1:g}")
     if a.batch < 1 or a.rounds < 1:
         ap.error(f"--batch and --rounds must be >= 1; got {a.batch} and {a.rounds}")
+    if a.processes is not None and a.processes < 1:
+        ap.error(f"--processes must be >= 1; got {a.processes}")
+    if not a.peer_rtol > 0:
+        ap.error(f"--peer-rtol must be > 0; got {a.peer_rtol:g}")
     try:
         import numba  # noqa: F401
         import numbalsoda  # noqa: F401
