@@ -192,7 +192,11 @@ def test_saturated_point_gradient_matches_fd_and_steps_beyond_stability_without_
     f = _tuning_cost(None)
     lv = jnp.log(jnp.asarray(SATURATED_POINT))
     g = np.asarray(jax.jit(jax.grad(lambda x: f(x)[0]))(lv))
-    h = 1e-4
+    # A step of 1e-3 in log(gain): the adaptive solves' own noise in the cost (their step
+    # sequences move with the gain) enters the differences as noise / h; with h = 1e-4 it
+    # reached 2.2e-6 on kappa3, whose sensitivity is 1e-8. The truncation error of the central
+    # difference stays far below 1e-3 of the large sensitivities at this step.
+    h = 1e-3
     fv = jax.jit(jax.vmap(lambda x: f(x)[0]))
     E = jnp.eye(7) * h
     fd = np.asarray((fv(lv + E) - fv(lv - E)) / (2 * h))
