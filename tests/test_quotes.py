@@ -1213,10 +1213,14 @@ QUOTES += [("docs/benchmarks.md", text, kept, key, fmt) for text, kept, key, fmt
     ("rounds (the sweep's process time against the workers' summed) are 1.56x and", H2H, _HC.format(0),
      lambda v: f"{v:.2f}"),
     ("  1.40x.", H2H, _HC.format(1), lambda v: f"{v:.2f}"),
-    ("2 s (1.41x). Each run's answers are within rounding of the others' (the sweep's", H2H,
-     _HW.format(1, "median"), lambda v: f"{v:.2f}"),
-    ("steps per configuration 7 464 to 7 471 over 1 s, median).", H2H_SINE, "horizons.0.sweep_steps_median", _spaced),
-    ("steps per configuration 7 464 to 7 471 over 1 s, median).", H2H, "horizons.0.sweep_steps_median", _spaced),
+    ("machine's load (all three from a working tree on commit\n`9b04a3e`", H2H, "machine.git_head",
+     lambda v: v[:7]),
+    ("machine's load (all three from a working tree on commit\n`9b04a3e`", H2H_BEFORE, "machine.git_head",
+     lambda v: v[:7]),
+    ("machine's load (all three from a working tree on commit\n`9b04a3e`", H2H_SINE, "machine.git_head",
+     lambda v: v[:7]),
+    ("configuration 7 464 to 7 471 over 1 s, median).", H2H_SINE, "horizons.0.sweep_steps_median", _spaced),
+    ("configuration 7 464 to 7 471 over 1 s, median).", H2H, "horizons.0.sweep_steps_median", _spaced),
 ]]
 
 
