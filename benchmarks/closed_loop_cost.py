@@ -516,7 +516,8 @@ def _numba_proposed(nb, pp, c, S):
 
 # ---- one table, one run: every peer against ehsjax single, batched and gradient -------------
 GRAD_NAMES = ("kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3")
-# where each tuned gain sits in _numba_proposed's data array (after the 16 plant entries)
+# where each tuned gain sits in _numba_proposed's data array: _G_OFFSET (its 16 plant entries) + _G_INDEX
+_G_OFFSET = 16
 _G_INDEX = {"kappa1": 0, "kappa2": 1, "kappa3": 2, "gamma2": 14, "gamma3": 15, "omega2": 20, "omega3": 21}
 
 
@@ -737,7 +738,6 @@ def _compiled_rows(t1, ts_m, e_ref, ts_fd, names, repeat):
     rows = {"compiled peer: numbalsoda LSODA, rtol 1e-8 on y / S (one configuration)": {
         "wall_s": w, "cpu_s": cpu, "success": bool(ok), "nfev": int(d[-1]),
         "max_abs_e_minus_e_tight_m": float(np.max(np.abs(usol[:, 0] * S[0] - x1d_m - e_ref))) if ok else None}}
-    o_g = 16
 
     def fd_gradient():
         h = 1e-4
@@ -747,7 +747,7 @@ def _compiled_rows(t1, ts_m, e_ref, ts_fd, names, repeat):
         g = []
         for n in names:
             d = data.copy()
-            d[o_g + _G_INDEX[n]] *= 1.0 + h
+            d[_G_OFFSET + _G_INDEX[n]] *= 1.0 + h
             u, _ = solve(d, ts_fd)
             g.append((math.log(_tracking(u[:, 0] * S[0] - x1d_f, ts_fd, t1)) - j0) / h)
         return j0, g

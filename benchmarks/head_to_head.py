@@ -39,7 +39,6 @@ from _common import SWEPT, check_json_path, emit, log, machine_record, make_loop
 import ehsjax as ej
 
 LOOP = "proposed-revised"
-_PLANT_ENTRIES = 16  # the numba peer's data array: 16 plant entries, then the gains (closed_loop_cost._G_INDEX)
 _PEER = {}  # in each worker: the compiled loop and the reference signal per grid
 
 
@@ -49,7 +48,7 @@ def _peer_init():
     loop = clc._compiled_loop()
     if isinstance(loop, str):
         raise RuntimeError(loop)
-    _PEER["loop"], _PEER["index"] = loop, clc._G_INDEX
+    _PEER["loop"], _PEER["index"] = loop, {k: clc._G_OFFSET + i for k, i in clc._G_INDEX.items()}
 
 
 def _peer_share(t1: float, rtol: float, rows: list[dict], keep: bool):
@@ -69,7 +68,7 @@ def _peer_share(t1: float, rtol: float, rows: list[dict], keep: bool):
     for g in rows:
         d = data.copy()
         for name, value in g.items():
-            d[_PLANT_ENTRIES + _PEER["index"][name]] = value
+            d[_PEER["index"][name]] = value
         usol, ok = lsoda(rhs_c.address, z0, ts, data=d, rtol=rtol, atol=rtol, mxstep=10 ** 7)
         out.append((bool(ok), int(d[-1]), usol[:, 0] * S[0] - x1d if keep else None))
     return time.process_time() - c0, out
