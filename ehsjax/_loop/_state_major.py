@@ -91,8 +91,10 @@ class _StateMajorERK(diffrax.AbstractERK):
         return y1, y_error, dict(y0=y0, y1=y1, k=ks), (jnp.array(False), f1), diffrax.RESULTS.successful
 
 
-# Bogacki-Shampine's 8th-order dense output, as diffrax.Dopri8 interpolates.
+# Bogacki-Shampine's 8th-order dense output, as diffrax.Dopri8 interpolates; zero rows for
+# the padded stages.
 _DOPRI8_DENSE = np.asarray(diffrax.Dopri8.interpolation_cls.eval_coeffs)
+_DOPRI8_DENSE = np.pad(_DOPRI8_DENSE, ((0, _padded(len(_DOPRI8_DENSE)) - len(_DOPRI8_DENSE)), (0, 0)))
 
 
 class StateMajorInterpolation(diffrax.AbstractLocalInterpolation):
@@ -116,8 +118,7 @@ class StateMajorInterpolation(diffrax.AbstractLocalInterpolation):
         empty = span == 0
         s = jnp.where(empty, 0.0, (t0 - self.t0) / jnp.where(empty, 1.0, span))
         w = jax.vmap(jnp.polyval, in_axes=(0, None))(jnp.asarray(_DOPRI8_DENSE, s.dtype), s) * s
-        return jtu.tree_map(lambda y, k: y + _stage_sum(k, jnp.pad(w, (0, k.shape[-1] - w.shape[0]))), self.y0,
-                            self.k)
+        return jtu.tree_map(lambda y, k: y + _stage_sum(k, w), self.y0, self.k)
 
 
 def _stage_major_dense(interpolation, n_stages: int):
