@@ -6,10 +6,7 @@ package adds the flags it is not given):
   what `import ehsjax` selects) against XLA's default threshold of 1 024 bytes, under which
   the loops' bodies run as one runtime call per operation;
 - `--compare emitters`: `--xla_cpu_use_fusion_emitters=false` (the LLVM IR emitters, which
-  `import ehsjax` selects) against `=true` (XLA's default, its MLIR emitters);
-- `--compare ynn`: `--xla_cpu_experimental_ynn_fusion_type=` (no operation handed to the
-  YNNPACK library, which `import ehsjax` selects) against `=individual_dot` (XLA's default:
-  each dot its own YNNPACK call).
+  `import ehsjax` selects) against `=true` (XLA's default, its MLIR emitters).
 
 Each process (`proposed-revised` on preset `paper`, the default solver) runs, first call
 (tracing, compilation, one run) and warm calls:
@@ -22,7 +19,6 @@ compared: the simulation's error signal, every sweep member's steady RMS error, 
 
     python benchmarks/xla_flags.py --compare loops --repeat 2 --json docs/small_loops.json
     python benchmarks/xla_flags.py --compare emitters --repeat 2 --json docs/cpu_emitters.json
-    python benchmarks/xla_flags.py --compare ynn --repeat 3 --json docs/ynn_dots.json
 """
 
 from __future__ import annotations
@@ -40,8 +36,6 @@ COMPARISONS = {
                   "--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1024"},
     "emitters": {"LLVM IR emitters (what import ehsjax selects)": "--xla_cpu_use_fusion_emitters=false",
                  "MLIR emitters (XLA's default)": "--xla_cpu_use_fusion_emitters=true"},
-    "ynn": {"no YNNPACK calls (what import ehsjax selects)": "--xla_cpu_experimental_ynn_fusion_type=",
-            "YNNPACK for each dot (XLA's default)": "--xla_cpu_experimental_ynn_fusion_type=individual_dot"},
 }
 
 CHILD = r"""

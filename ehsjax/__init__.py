@@ -24,13 +24,6 @@ _LEGACY_EMITTERS_KNOWN = ((0, 5, 3), (0, 11))
 _SMALL_LOOP_KEY = "xla_cpu_small_while_loop_byte_threshold"
 _SMALL_LOOP_BYTES = 1 << 40
 
-# jaxlib releases whose XLA knows `--xla_cpu_experimental_ynn_fusion_type` (the flag's name
-# is in the library of 0.8.1 to 0.10.2, not in 0.8.0's), whose default hands each dot to
-# the YNNPACK library as its own call on the thread pool. The loops' dots are small (the
-# stage sums, the adjoint's 18 x 18 products); XLA's own code for them is faster.
-_YNN_KNOWN = ((0, 8, 1), (0, 11))
-_YNN_FLAG = "--xla_cpu_experimental_ynn_fusion_type="
-
 
 def _jaxlib_version() -> tuple[int, ...]:
     try:
@@ -55,10 +48,6 @@ def _cpu_flags() -> None:
       operation and step (docs/benchmarks.md, "One compiled function per loop");
       `XLA_FLAGS=--xla_backend_extra_options=xla_cpu_small_while_loop_byte_threshold=1024`
       keeps XLA's default.
-    - `--xla_cpu_experimental_ynn_fusion_type=` (empty): no operation handed to the YNNPACK
-      library, so XLA compiles the loops' small dots itself instead of calling YNNPACK once
-      per dot (docs/benchmarks.md, "XLA's YNNPACK dots");
-      `XLA_FLAGS=--xla_cpu_experimental_ynn_fusion_type=individual_dot` keeps XLA's default.
     """
     flags = _os.environ.get("XLA_FLAGS", "")
     extra = []
@@ -70,9 +59,6 @@ def _cpu_flags() -> None:
     low, high = _LEGACY_EMITTERS_KNOWN
     if "xla_cpu_use_fusion_emitters" not in flags and low <= _jaxlib_version() < high:
         extra.append("--xla_cpu_use_fusion_emitters=false")
-    low, high = _YNN_KNOWN
-    if "xla_cpu_experimental_ynn_fusion_type" not in flags and low <= _jaxlib_version() < high:
-        extra.append(_YNN_FLAG)
     _os.environ["XLA_FLAGS"] = " ".join([_with_small_loops(flags), *extra]).strip()
 
 

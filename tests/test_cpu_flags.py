@@ -1,5 +1,5 @@
 """The XLA flags `import ehsjax` sets for the CPU backend (the emitters, each while loop as one
-compiled function, no YNNPACK calls for small dots), and that a user's own win."""
+compiled function), and that a user's own win."""
 
 from __future__ import annotations
 
@@ -80,33 +80,3 @@ def test_a_fresh_import_compiles_a_large_loop_as_one_function():
 ])
 def test_the_loop_threshold_joins_the_users_extra_options_and_keeps_the_users_own(given, expected):
     assert ehsjax._with_small_loops(given) == expected
-
-
-YNN_CHILD = ("import ehsjax, jax, jax.numpy as jnp\n"
-             "a = jnp.ones((4, 18, 18))\n"
-             "print('__ynn_fusion' in jax.jit(lambda a, b: a @ b).lower(a, a).compile().as_text())")
-
-
-def _ynn_known() -> bool:
-    low, high = ehsjax._YNN_KNOWN
-    return low <= ehsjax._jaxlib_version() < high
-
-
-def test_a_fresh_import_keeps_small_dots_out_of_ynnpack_and_the_users_flag_wins():
-    if not _ynn_known():
-        pytest.skip(f"jaxlib {ehsjax._jaxlib_version()} is outside the releases whose XLA knows the YNNPACK flag")
-    assert ehsjax._YNN_FLAG in _flags_after_import(None).split()
-    assert _child(YNN_CHILD, None)[-1] == "False"
-    # XLA's own default, named by the user, hands the dot to YNNPACK again
-    assert _child(YNN_CHILD, "--xla_cpu_experimental_ynn_fusion_type=individual_dot")[-1] == "True"
-    flags = _flags_after_import("--xla_cpu_experimental_ynn_fusion_type=individual_dot")
-    assert flags.count("xla_cpu_experimental_ynn_fusion_type") == 1, flags
-
-
-@pytest.mark.parametrize("version, expected", [((0, 8, 0), False), ((0, 8, 1), True), ((0, 10, 2), True),
-                                               ((0, 11, 0), False), ((), False)])
-def test_the_ynn_flag_is_only_given_to_releases_that_know_it(monkeypatch, version, expected):
-    monkeypatch.setattr(ehsjax, "_jaxlib_version", lambda: version)
-    monkeypatch.setenv("XLA_FLAGS", "--xla_force_host_platform_device_count=2")
-    ehsjax._cpu_flags()
-    assert (ehsjax._YNN_FLAG in os.environ["XLA_FLAGS"].split()) == expected
