@@ -43,9 +43,9 @@ def is_default(solver) -> bool:
 
 
 # Where REFERENCE_SOLVER does not finish (the order-4 valve plant needs more than its
-# 4e6-step budget for 2 s), the tight reference is Dopri8 at 1e-12 on the scaled states,
-# as in tests/test_continuous.py (the two agree to about 1e-11 m where both finish).
-TIGHT_SCALED = ej.Solver("dopri8", dt=1e-8, rtol=1e-12, atol=1e-12, max_steps=2_000_000)
+# 4e6-step budget for 2 s), the tight reference is ehsjax.SCALED_REFERENCE_SOLVER (Dopri8 at
+# 1e-12 on the scaled states), as in tests/test_continuous.py.
+TIGHT_SCALED = ej.SCALED_REFERENCE_SOLVER
 
 
 def tight_reference(plant, controller, reference, t1, which="auto"):

@@ -108,6 +108,7 @@ from ._loop._options import Bounds as Bounds
 from ._loop._options import DEFAULT_OPTIONS as DEFAULT_OPTIONS
 from ._loop._options import DEFAULT_SOLVER as DEFAULT_SOLVER
 from ._loop._options import REFERENCE_SOLVER as REFERENCE_SOLVER
+from ._loop._options import SCALED_REFERENCE_SOLVER as SCALED_REFERENCE_SOLVER
 from ._batch._tolerance import tolerance_search as tolerance_search
 from ._loop._options import metric_grid as metric_grid
 from ._core._results import RESULT_CODES as RESULT_CODES

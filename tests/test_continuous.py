@@ -100,7 +100,7 @@ def test_bad_solver():
 # A second, independent tight reference: Dopri8 at 1e-12 on the scaled states (it agrees
 # with REFERENCE_SOLVER to about 1e-11 m where both finish; on the order-4 valve plant
 # REFERENCE_SOLVER needs more than its 4e6-step budget for 2 s).
-TIGHT_SCALED = ej.Options(solver=ej.Solver("dopri8", dt=1e-8, rtol=1e-12, atol=1e-12, max_steps=2_000_000))
+TIGHT_SCALED = ej.Options(solver=ej.SCALED_REFERENCE_SOLVER)
 
 
 @pytest.mark.slow

@@ -21,15 +21,12 @@ import numpy as np
 
 from .._core._validate import check_integer, check_real
 from .._loop._continuous import simulate
-from .._loop._options import DEFAULT_OPTIONS, REFERENCE_SOLVER, Options, Solver, check_horizon
+from .._loop._options import DEFAULT_OPTIONS, REFERENCE_SOLVER, SCALED_REFERENCE_SOLVER, Options, check_horizon
 from .._plant._base import plant_reference
 from ._params import configure, resolve, validate_values
 
 DEFAULT_RTOLS = (1e-6, 1e-7, 1e-8, 1e-9)
 DEFAULT_MEMBERS = 4
-# Where REFERENCE_SOLVER does not finish (it is unscaled; the order-4 valve plant needs
-# more than its 4e6-step budget over 2 s), Dopri8 at 1e-12 on the scaled states.
-TIGHT_SCALED = Solver("dopri8", dt=1e-8, rtol=1e-12, atol=1e-12, max_steps=2_000_000, stall_rate=None)
 
 
 def tolerance_search(plant, controller, reference=None, t1: float = 1.0, *, params: dict | None = None,
@@ -43,8 +40,8 @@ def tolerance_search(plant, controller, reference=None, t1: float = 1.0, *, para
     arrays, as for [`sweep`][ehsjax.sweep]), `members` of its configurations drawn without
     replacement (seeded by `seed`). Only those are checked: a sweep run at the answer's
     `options` is as close as they are only where its other members behave like them.
-    The reference is `REFERENCE_SOLVER`, or where it does not finish, Dopri8 at rtol =
-    atol = 1e-12 on the scaled states. Candidates are tried from the loosest; each
+    The reference is `REFERENCE_SOLVER`, or where it does not finish,
+    `SCALED_REFERENCE_SOLVER` (Dopri8 at rtol = atol = 1e-12 on the scaled states). Candidates are tried from the loosest; each
     costs one compilation and one run per member.
 
     Returns a dict: `rtol` (None if no candidate passes), `options` (the given options
@@ -105,7 +102,7 @@ def _candidates(checked, refs, reference, t1, within, rtols, options):
 def _reference_run(plant, controller, reference, t1, options):
     """`(Simulation or None, record)`: the tight reference of one member."""
     tries = []
-    for solver in (REFERENCE_SOLVER, TIGHT_SCALED):
+    for solver in (REFERENCE_SOLVER, SCALED_REFERENCE_SOLVER):
         sim = simulate(plant, controller, reference, t1, options=dataclasses.replace(options, solver=solver),
                        save_dt=t1)
         tries.append({"solver": solver.text(), "steps": int(sim.stats["num_steps"]), "result": int(sim.result)})
