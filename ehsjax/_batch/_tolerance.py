@@ -41,8 +41,9 @@ def tolerance_search(plant, controller, reference=None, t1: float = 1.0, *, para
     replacement (seeded by `seed`). Only those are checked: a sweep run at the answer's
     `options` is as close as they are only where its other members behave like them.
     The reference is `REFERENCE_SOLVER`, or where it does not finish,
-    `SCALED_REFERENCE_SOLVER` (Dopri8 at rtol = atol = 1e-12 on the scaled states). Candidates are tried from the loosest; each
-    costs one compilation and one run per member.
+    `SCALED_REFERENCE_SOLVER` (Dopri8 at rtol = atol = 1e-12 on the scaled states).
+    Candidates are tried from the loosest; each costs one compilation and one run per
+    member.
 
     Returns a dict: `rtol` (None if no candidate passes), `options` (the given options
     with that solver; None with it), `solver` (its `describe()`), `steps` (per candidate
