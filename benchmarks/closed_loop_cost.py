@@ -389,11 +389,13 @@ def compiled_peer(t1, ts, e_ref, rtols):
             "note": "one configuration, one core; the data array's last entry counts evaluations"}
 
 
+# the plant parameters at the front of _numba_proposed's data array, in order
+_PLANT_KEYS = ("L", "A1", "A2", "m", "b1", "b2", "b3", "Fext", "beta", "V10", "V20", "kt", "Ps", "Pt", "Ct", "dp_lam")
+
+
 def _numba_proposed(nb, pp, c, S):
     """A numba `core(t, z, d, dz)` of numpy_peer's proposed loop in `z = y / S` (n = 3)."""
-    plant_keys = ("L", "A1", "A2", "m", "b1", "b2", "b3", "Fext", "beta", "V10", "V20", "kt", "Ps", "Pt", "Ct",
-                  "dp_lam")
-    P = [float(pp[k]) for k in plant_keys]
+    P = [float(pp[k]) for k in _PLANT_KEYS]
     G = (list(c["kappa"]) + list(c["eta"]) + list(c["z_eps"]) + list(c["tau"]) + list(c["vlimit"])
          + list(c["gamma"]) + list(c["lam"]) + list(c["omega"]) + list(c["obs_gain"])
          + [float(c["iota"]), float(c["project_theta"])])
@@ -516,8 +518,8 @@ def _numba_proposed(nb, pp, c, S):
 
 # ---- one table, one run: every peer against ehsjax single, batched and gradient -------------
 GRAD_NAMES = ("kappa1", "kappa2", "kappa3", "omega2", "omega3", "gamma2", "gamma3")
-# where each tuned gain sits in _numba_proposed's data array: _G_OFFSET (its 16 plant entries) + _G_INDEX
-_G_OFFSET = 16
+# where each tuned gain sits in _numba_proposed's data array: _G_OFFSET (after its plant entries) + _G_INDEX
+_G_OFFSET = len(_PLANT_KEYS)
 _G_INDEX = {"kappa1": 0, "kappa2": 1, "kappa3": 2, "gamma2": 14, "gamma3": 15, "omega2": 20, "omega3": 21}
 
 
