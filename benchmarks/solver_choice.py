@@ -11,7 +11,7 @@ the machine's load hits all of them alike); the median wall and CPU
 `max |e - e_tight|`, the largest difference of the error signal `x1 - x1d` on the
 1e-4 s metric grid from `ehsjax.REFERENCE_SOLVER` (Tsit5, rtol 1e-11, atol 1e-13,
 unscaled), or, where that does not finish within its step budget (the order-4 valve
-plant), from Dopri8 at rtol = atol = 1e-12 on the scaled states (`TIGHT_SCALED`).
+plant), from Dopri8 at rtol = atol = 1e-12 on the scaled states (`ehsjax.SCALED_REFERENCE_SOLVER`).
 
 The recommendation is the candidate with every loop within `--within` (1e-8 m) of
 the reference and the fewest total warm wall-seconds over the loops (the choice by
@@ -42,17 +42,11 @@ def is_default(solver) -> bool:
     return (solver.method, solver.rtol, solver.atol, solver.scaled) == (d.method, d.rtol, d.atol, d.scaled)
 
 
-# Where REFERENCE_SOLVER does not finish (the order-4 valve plant needs more than its
-# 4e6-step budget for 2 s), the tight reference is ehsjax.SCALED_REFERENCE_SOLVER (Dopri8 at
-# 1e-12 on the scaled states), as in tests/test_continuous.py.
-TIGHT_SCALED = ej.SCALED_REFERENCE_SOLVER
-
-
 def tight_reference(plant, controller, reference, t1, which="auto"):
     """`(Simulation, record)` of the tight reference: `REFERENCE_SOLVER`, or where it
-    fails (`which="auto"`) or is not wanted (`which="scaled"`) `TIGHT_SCALED`."""
-    tries = {"auto": [ej.REFERENCE_SOLVER, TIGHT_SCALED], "unscaled": [ej.REFERENCE_SOLVER],
-             "scaled": [TIGHT_SCALED]}[which]
+    fails (`which="auto"`) or is not wanted (`which="scaled"`) `SCALED_REFERENCE_SOLVER`."""
+    tries = {"auto": [ej.REFERENCE_SOLVER, ej.SCALED_REFERENCE_SOLVER], "unscaled": [ej.REFERENCE_SOLVER],
+             "scaled": [ej.SCALED_REFERENCE_SOLVER]}[which]
     attempts = []
     for solver in tries:
         t0, c0 = time.perf_counter(), time.process_time()
@@ -141,7 +135,7 @@ def main(argv=None):
         "machine": machine_record(),
         "settings": {"t1": t1, "loops": {n: LOOPS[n] for n in loops}, "candidates": {k: s.describe() for k, s in
                      cands.items()}, "reference": ej.REFERENCE_SOLVER.describe(),
-                     "reference_fallback": TIGHT_SCALED.describe(), "reference_rule": a.reference,
+                     "reference_fallback": ej.SCALED_REFERENCE_SOLVER.describe(), "reference_rule": a.reference,
                      "metric_dt": ej.DEFAULT_OPTIONS.metric_dt,
                      "within_m": a.within, "repeat": repeat, "current_default": ej.DEFAULT_SOLVER.describe(),
                      "timed_call": "ehsjax.simulate(plant, controller, reference, t1, options=Options(solver=...)) "

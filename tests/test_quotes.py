@@ -849,6 +849,15 @@ QUOTES += [
 
 TSR = "docs/tolerance_search.json"
 _sp = lambda v: f"{v:,.0f}".replace(",", " ")  # noqa: E731
+
+# docs/benchmarks.md, "Choosing the solver": the tight references' steps, against docs/solver_choice.json
+SCH = "docs/solver_choice.json"
+QUOTES += [("docs/benchmarks.md", text, SCH, key, _sp) for text, key in [
+    ("unscaled; 32 792 to\n598 401 steps)", "references.pid.attempts.0.steps"),
+    ("unscaled; 32 792 to\n598 401 steps)", "references.bsc.attempts.0.steps"),
+    ("on the scaled states; 183 800 steps)", "references.proposed-valve.attempts.1.steps"),
+]]
+
 QUOTES += [("docs/sweeps-and-tuning.md", text, TSR, key, fmt) for text, key, fmt in [
     ("configurations with its 7 gains +-20 % around the defaults, t1 = 1 s (load\naverage 0.8",
      "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}"),

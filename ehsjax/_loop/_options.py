@@ -194,9 +194,6 @@ DEFAULT_SOLVER = Solver("dopri8", dt=1e-7, rtol=1e-9, atol=1e-9)
 REFERENCE_SOLVER = Solver("diffrax-tsit5", dt=1e-8, rtol=1e-11, atol=1e-13, max_steps=4_000_000, scaled=False,
                           stall_rate=None)
 """A very tight solver for accuracy checks of the default."""
-# Where REFERENCE_SOLVER does not finish (its states are unscaled: the order-4 valve plant
-# needs more than its 4e6-step budget over 2 s), an independent tight reference: Dopri8 at
-# 1e-12 on the scaled states.
 SCALED_REFERENCE_SOLVER = Solver("dopri8", dt=1e-8, rtol=1e-12, atol=1e-12, max_steps=2_000_000, stall_rate=None)
 """A very tight solver on the scaled states (Dopri8 at rtol = atol = 1e-12), for checks
 where `REFERENCE_SOLVER` runs out of steps (the order-4 valve plant over 2 s); what
