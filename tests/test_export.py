@@ -49,6 +49,7 @@ def test_exported_c_program_gives_the_jax_step(digital_run, tmp_path):
         u, cf = art.step(cf, y, k)
         u_hlo.append(float(u))
     np.testing.assert_allclose(u_hlo, u_jax, rtol=1e-12)
+    assert "log(" in (out / "ehsjax_ctrl.c").read_text()  # the odd powers' vector_log, written as C's log
     cc = shutil.which("cc") or shutil.which("gcc")
     if cc is None:
         pytest.skip("no C compiler (cc/gcc) on PATH: the generated C source is not compiled here")

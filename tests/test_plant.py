@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 import ehsjax as ej
-from ehsjax._core._math import odd_power, parse_iota, signed_sqrt
+from ehsjax._core._math import odd_power, parse_iota, signed_sqrt, vector_log
 from ehsjax._plant import EHS_PARAMETERS, PRESETS
 
 
@@ -65,6 +65,26 @@ def test_signed_sqrt_and_odd_power_are_exact_away_from_zero_and_smooth_at_zero()
     np.testing.assert_allclose(odd_power(z, 0.6, 1e-9), np.sign(z) * np.abs(z) ** 0.6, rtol=1e-6)
     gz = jax.grad(lambda z: odd_power(z, 0.6, 1e-9))(0.0)
     assert np.isfinite(gz) and gz > 0
+
+
+def test_vector_log_is_numpys_to_3_ulp_with_its_edges_and_derivative():
+    rng = np.random.default_rng(0)
+    x = np.concatenate([np.exp(rng.uniform(-708.0, 709.0, 100000)), rng.uniform(0.5, 2.0, 50000),
+                        1.0 + rng.uniform(-1e-6, 1e-6, 1000), 2.0 ** np.arange(-1022, 1024, 7.0)])
+    got, want = np.asarray(jax.jit(vector_log)(jnp.asarray(x))), np.log(x)
+    assert np.max(np.abs(got - want) / np.spacing(np.maximum(np.abs(want), 1e-300))) <= 3.0
+    edges = jnp.array([np.inf, 0.0, -0.0, -1.0, -np.inf, np.nan, 1.0, np.finfo(np.float64).max])
+    np.testing.assert_array_equal(np.asarray(jax.jit(vector_log)(edges)),
+                                  np.asarray(jax.jit(jnp.log)(edges)))  # XLA's own log at the edges
+    d = jax.vmap(jax.grad(vector_log))(jnp.asarray([1e-300, 0.3, 1.0, 7.0, 1e300]))
+    np.testing.assert_allclose(np.asarray(d), 1.0 / np.array([1e-300, 0.3, 1.0, 7.0, 1e300]), rtol=1e-15)
+
+
+def test_a_batched_odd_power_compiles_without_libm_logs():
+    # XLA's CPU backend calls libm per element for a float64 log; the odd power avoids it.
+    hlo = jax.jit(jax.vmap(lambda z: odd_power(z, 0.6, 1e-3))).lower(jnp.linspace(-1.0, 1.0, 32)).compile().as_text()
+    assert " log(" not in hlo
+    assert " exponential(" in hlo  # the check reads the compiled text it thinks it reads
 
 
 @pytest.mark.parametrize(

@@ -7,8 +7,8 @@ through a zero crossing would be infinite or NaN, and an adaptive solver would s
 non-Lipschitz right-hand side. Each function below equals the exact one away from a
 small, explicitly named neighbourhood of zero and is infinitely differentiable
 everywhere, so values and derivatives stay consistent (finite differences agree
-with autodiff). `sincos` is the sine and cosine of the references in a form XLA
-vectorises.
+with autodiff). `sincos` is the sine and cosine of the references, and `vector_log`
+the logarithm of the odd powers, in forms XLA vectorises.
 """
 
 from __future__ import annotations
@@ -29,10 +29,60 @@ def odd_power(z, iota, eps):
     error of `(1 - iota)/2 * (eps/z)**2` for `|z| >> eps`, linear with slope
     `eps**(iota - 1)` at zero (finite), odd, smooth. The power of the positive
     `z**2 + eps**2` is taken as `exp(a log(.))`: 16.3 against 25.2 ns per f64 element
-    for the general `pow` on the CPU (`benchmarks/rhs_cost.py`); the loop's field came
-    out bit-equal in both forms (`docs/rhs_cost_ab.json`).
+    for the general `pow` on the CPU (`benchmarks/rhs_cost.py`; the loop's field came
+    out bit-equal in both forms, `docs/rhs_cost_ab.json`), with the logarithm
+    `vector_log`, which XLA vectorises.
     """
-    return z * jnp.exp((0.5 * (iota - 1.0)) * jnp.log(z * z + eps * eps))
+    return z * jnp.exp((0.5 * (iota - 1.0)) * vector_log(z * z + eps * eps))
+
+
+# ln 2 in two parts (fdlibm's ln2_hi, ln2_lo): the first has 32 significant bits, so
+# `k * _LN2[0]` is exact for every binary exponent `k` of a float64.
+_LN2 = (6.93147180369123816490e-01, 1.90821492927058770002e-10)
+_ATANH_SERIES = tuple(2.0 / (2 * j + 1) for j in range(11))  # log m = s * sum_j c_j s^(2j), s^1 .. s^21
+
+
+@jax.custom_jvp
+def _vector_log(x):
+    """`log(x)` of float64 `x` from bit operations, multiplications, additions, one
+    division and selections: within 3 ulp of numpy's for normal `x > 0`, `inf` at `inf`,
+    `-inf` at 0 (and, as XLA's CPU `log`, at subnormals where the backend flushes them to
+    zero), NaN below 0 and at NaN (`tests/test_plant.py`). Its derivative is `1 / x`.
+
+    XLA's CPU backend calls libm once per element for a float64 `log`, as for `sin`
+    (see `sincos`); this form vectorises, and a 64-configuration sweep of
+    `proposed-revised`, whose odd powers take three logarithms per evaluation of the
+    right-hand side, costs about 8 % less CPU with it (`docs/benchmarks.md`, "The sweep
+    against the compiled peer, round by round"). `x = m 2^k` with `m` in
+    `[sqrt(1/2), sqrt(2)]` from the exponent bits; `log m = 2 atanh(s)`,
+    `s = (m - 1) / (m + 1)`, `|s| <= 0.172`, by its series to `s^21` (truncation below
+    1e-18); `log x = k ln 2 + log m` with ln 2 in two parts. The C export writes it as
+    `log` (`ehsjax._loop._cgen`).
+    """
+    tiny = x < 2.2250738585072014e-308  # below the normal numbers: scaled up by 2^54 first
+    xs = jnp.where(tiny, x * 2.0**54, x)
+    bits = jax.lax.bitcast_convert_type(xs, jnp.int64)
+    k = jax.lax.shift_right_arithmetic(bits, jnp.int64(52)) - jnp.where(tiny, 1023 + 54, 1023)
+    m = jax.lax.bitcast_convert_type((bits & 0x000FFFFFFFFFFFFF) | 0x3FF0000000000000, jnp.float64)  # [1, 2)
+    big = m > math.sqrt(2.0)
+    m = jnp.where(big, 0.5 * m, m)
+    k = (k + big.astype(jnp.int64)).astype(jnp.float64)
+    s = (m - 1.0) / (m + 1.0)
+    acc = _even_series(s * s, _ATANH_SERIES)
+    out = k * _LN2[0] + (k * _LN2[1] + s * acc)
+    out = jnp.where(x == jnp.inf, jnp.inf, out)
+    out = jnp.where(xs == 0.0, -jnp.inf, out)  # zero, and subnormals where they are flushed to zero
+    return jnp.where((x < 0) | jnp.isnan(x), jnp.nan, out)
+
+
+@_vector_log.defjvp
+def _vector_log_jvp(primals, tangents):
+    (x,), (dx,) = primals, tangents
+    return _vector_log(x), dx / x
+
+
+# A named call in the jaxpr (XLA inlines it), which the C generator writes as `log`.
+vector_log = jax.jit(_vector_log)
 
 
 def signed_sqrt(dp, dp_lam):

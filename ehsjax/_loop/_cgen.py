@@ -211,6 +211,9 @@ class _Gen:
     def eqn(self, eqn, ins):
         name = eqn.primitive.name
         out_avals = [v.aval for v in eqn.outvars]
+        if name in ("jit", "pjit") and eqn.params.get("name") == "_vector_log":
+            # ehsjax's vectorised logarithm (bit operations in the jaxpr) is C's `log`
+            return [self.elementwise("log", {}, [x for x, _ in ins], [d for _, d in ins], out_avals[0])]
         if name in _CALLS:
             return self.call(eqn, ins)
         vals = [x for x, _ in ins]
@@ -232,16 +235,19 @@ class _Gen:
         if name == "scatter-add":
             return self.scatter_add(eqn, vals, dts, conc)
         out_t = _ctype(out_avals[0].dtype)
-        shape = out_avals[0].shape
         if name in ("dot_general",):
             return [self.dot_general(eqn, vals, out_t)]
         if name in ("reduce_sum", "reduce_prod", "reduce_max", "reduce_min", "reduce_and", "reduce_or"):
             return [self.reduce(name, vals[0], eqn.params["axes"], out_t)]
+        return [self.elementwise(name, eqn.params, vals, dts, out_avals[0])]
+
+    def elementwise(self, name, params, vals, dts, aval):
+        shape = aval.shape
         vals = [np.broadcast_to(v, shape) for v in vals]
         out = np.empty(shape, dtype=object)
         for idx in np.ndindex(*shape) if shape else [()]:
-            out[idx] = self.scalar(name, eqn.params, [v[idx] for v in vals], dts, out_t)
-        return [out]
+            out[idx] = self.scalar(name, params, [v[idx] for v in vals], dts, _ctype(aval.dtype))
+        return out
 
     def call(self, eqn, ins):
         p = eqn.params

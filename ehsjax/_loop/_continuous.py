@@ -71,7 +71,8 @@ def scaled_terms(pack: Packing):
     def field(t, z, args):
         plant, controller, reference, S = args
         dy = vector_field(t, pack.unravel(z * S), (plant, controller, reference))
-        return ravel_pytree(dy)[0] / S
+        # times the reciprocal, which XLA computes once per solve, not 18 divisions per call
+        return ravel_pytree(dy)[0] * (1.0 / S)
 
     def error_and_u(t, z, args):
         plant, controller, reference, S = args
