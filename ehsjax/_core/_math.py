@@ -50,9 +50,8 @@ def _vector_log(x):
     zero), NaN below 0 and at NaN (`tests/test_plant.py`). Its derivative is `1 / x`.
 
     XLA's CPU backend calls libm once per element for a float64 `log`, as for `sin`
-    (see `sincos`); this form vectorises, and a 64-configuration sweep of
-    `proposed-revised`, whose odd powers take three logarithms per evaluation of the
-    right-hand side, costs about 8 % less CPU with it (`docs/benchmarks.md`, "The sweep
+    (see `sincos`); this form vectorises (`proposed-revised`'s odd powers take three
+    logarithms per evaluation of the right-hand side; `docs/benchmarks.md`, "The sweep
     against the compiled peer, round by round"). `x = m 2^k` with `m` in
     `[sqrt(1/2), sqrt(2)]` from the exponent bits; `log m = 2 atanh(s)`,
     `s = (m - 1) / (m + 1)`, `|s| <= 0.172`, by its series to `s^21` (truncation below
