@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import re
+import statistics
 import subprocess
 import sys
 from pathlib import Path
@@ -21,6 +22,8 @@ INNER = "docs/inner_steps.json"
 CLC = "docs/closed_loop_cost.json"
 CLC_BL = "docs/closed_loop_cost_before_loops.json"  # the same table before each loop was one compiled function
 CLC_REP = "docs/closed_loop_cost_repeat.json"  # a second run of the current code
+CLC_BLOG = "docs/closed_loop_cost_before_log.json"  # the run before the odd powers' logarithm was vectorised
+CLC_BLOG_REP = "docs/closed_loop_cost_before_log_repeat.json"  # and its second run
 CLC_BS = "docs/closed_loop_cost_before_sine.json"  # the run before the reference's sine and the padded stages
 CLC_BS_REP = "docs/closed_loop_cost_before_sine_repeat.json"  # and its second run
 PEER = "compiled peer: numbalsoda LSODA, rtol 1e-8 on y / S (one configuration)"
@@ -1067,55 +1070,55 @@ _MS = "table.{}.rows.matched accuracy: ehsjax sweep, Dopri8 at the loosest rtol 
 _F2 = lambda v: f"{v:.2f}"  # noqa: E731
 QUOTES += [
     ("docs/benchmarks.md", text, kept, key.format(i), fmt) for text, kept, key, fmt, horizons in [
-        ("as it runs one configuration). Load average 1.1 at the start.", CLC,
+        ("as it runs one configuration). Load average 0.6 at the start.", CLC,
          "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}", (None,)),
-        ("sweep costs 1.90x (1 s) and 1.69x (2 s) more per configuration", CLC,
+        ("sweep costs 1.72x (1 s) and 1.58x (2 s) more per configuration", CLC,
          _R + "sweep_with_diffrax_dopri8_over_default_per_config_cpu", _F2, (0, 1)),
-        ("`simulate` 0.83x (1 s) and 1.03x (2 s)", CLC, _R + "simulate_with_diffrax_dopri8_over_default_cpu", _F2, (0, 1)),
-        ("Batched, ehsjax is 97x (1 s) and 75x (2 s) cheaper", CLC, _R + "scipy_over_batched_per_config_cpu",
+        ("`simulate` 0.83x (1 s) and 0.81x (2 s)", CLC, _R + "simulate_with_diffrax_dopri8_over_default_cpu", _F2, (0, 1)),
+        ("Batched, ehsjax is 99x (1 s) and 72x (2 s) cheaper", CLC, _R + "scipy_over_batched_per_config_cpu",
          lambda v: f"{v:.0f}", (0, 1)),
-        ("throughput is 1.49x (1 s) and 1.08x (2 s) the compiled peer's", CLC,
+        ("throughput is 1.53x (1 s) and 1.58x (2 s) the compiled peer's", CLC,
          _R + "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2, (0, 1)),
-        ("process per core (0.0354 against 0.0527 CPU s per configuration over 1 s", CLC, _SW + "cpu_s",
+        ("process per core (0.0319 against 0.0487 CPU s per configuration over 1 s", CLC, _SW + "cpu_s",
          lambda v: f"{v:.4f}", (0,)),
-        ("process per core (0.0354 against 0.0527 CPU s per configuration over 1 s", CLC, _PEER + "cpu_s",
+        ("process per core (0.0319 against 0.0487 CPU s per configuration over 1 s", CLC, _PEER + "cpu_s",
          lambda v: f"{v:.4f}", (0,)),
-        ("One `simulate` costs 1.23x (1 s) and 1.36x (2 s) the compiled peer's solve", CLC,
+        ("One `simulate` costs 1.42x (1 s) and 1.00x (2 s) the compiled peer's solve", CLC,
          _R + "single_over_compiled_cpu", _F2, (0, 1)),
-        ("(0.065 against 0.0527 CPU s over 1 s, 7 403 steps)", CLC, _SIM + "cpu_s", lambda v: f"{v:.3f}", (0,)),
-        ("(0.065 against 0.0527 CPU s over 1 s, 7 403 steps)", CLC, _SIM + "steps",
+        ("(0.069 against 0.0487 CPU s over 1 s, 7 408 steps)", CLC, _SIM + "cpu_s", lambda v: f"{v:.3f}", (0,)),
+        ("(0.069 against 0.0487 CPU s over 1 s, 7 408 steps)", CLC, _SIM + "steps",
          lambda v: f"{v:,.0f}".replace(",", " "), (0,)),
-        ("Reverse mode costs 5.07x (1 s) and 5.32x (2 s) a forward run", CLC, _R + "reverse_gradient_over_forward_cpu",
+        ("Reverse mode costs 5.93x (1 s) and 6.51x (2 s) a forward run", CLC, _R + "reverse_gradient_over_forward_cpu",
          _F2, (0, 1)),
-        ("finite differences cost 2.33x and 1.23x as much", CLC,
+        ("finite differences cost 1.50x and 1.67x as much", CLC,
          _R + "compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu", _F2, (0, 1)),
-        ("The continuous adjoint costs 4.17x (1 s) and\n  3.92x (2 s) a forward run", CLC,
+        ("The continuous adjoint costs 4.49x (1 s) and\n  3.98x (2 s) a forward run", CLC,
          _R + "adjoint_gradient_over_forward_cpu", _F2, (0, 1)),
-        ("the peer's finite differences 2.83x and 1.68x as", CLC,
+        ("the peer's finite differences 1.98x and 2.73x as", CLC,
          _R + "compiled_fd_gradient_over_ehsjax_adjoint_gradient_cpu", _F2, (0, 1)),
-        ("vmapped over 4 starts 2.51x and 1.67x as much per", CLC,
+        ("vmapped over 4 starts 1.55x and 2.45x as much per", CLC,
          _R + "compiled_fd_gradient_over_ehsjax_batched_adjoint_gradient_per_start_cpu", _F2, (0, 1)),
-        ("Forward mode costs 8.98x and 8.61x.", CLC, _R + "forward_mode_gradient_over_forward_cpu", _F2, (0, 1)),
+        ("Forward mode costs 10.56x and 9.27x.", CLC, _R + "forward_mode_gradient_over_forward_cpu", _F2, (0, 1)),
         ("answered rtol\n  1e-7 (at 1e-6 the worst checked configuration was 2.5e-08 m off)", CLC,
          _MS + "worst_error_of_the_checked_by_rtol_m.1e-06", lambda v: f"{v:.1e}", (0,)),
         ("answered rtol\n  1e-7 (at 1e-6", CLC, _MS + "rtol", lambda v: f"{v:.0e}".replace("e-0", "e-"), (0,)),
-        ("4 812 steps\n  per configuration over 1 s, median, instead of 7 471 at the default", CLC,
+        ("4 812 steps\n  per configuration over 1 s, median, instead of 7 465 at the default", CLC,
          _MS + "steps_per_config_median", lambda v: f"{v:,.0f}".replace(",", " "), (0,)),
-        ("4 812 steps\n  per configuration over 1 s, median, instead of 7 471 at the default", CLC,
+        ("4 812 steps\n  per configuration over 1 s, median, instead of 7 465 at the default", CLC,
          _SW + "steps_per_config_median", lambda v: f"{v:,.0f}".replace(",", " "), (0,)),
-        ("machine is then 2.23x the compiled peer's over 1 s and 1.60x over 2 s", CLC,
+        ("machine is then 2.53x the compiled peer's over 1 s and 2.28x over 2 s", CLC,
          _R + "matched_accuracy_batched_throughput_per_machine_over_compiled_one_process_per_core", _F2, (0, 1)),
         ("[`closed_loop_cost_repeat.json`](closed_loop_cost_repeat.json) (load average\n  1.3 at its start)", CLC_REP,
          "machine.load_average_1_5_15_min_at_start.0", lambda v: f"{v:.1f}", (None,)),
-        ("the compiled peer took 0.0414 CPU s over 1 s, the sweep", CLC_REP, _PEER + "cpu_s", lambda v: f"{v:.4f}",
+        ("the compiled peer took 0.0449 CPU s over 1 s, the sweep", CLC_REP, _PEER + "cpu_s", lambda v: f"{v:.4f}",
          (0,)),
-        ("  0.0413 per configuration; the batch's throughput was 1.00x (1 s) and", CLC_REP, _SW + "cpu_s",
+        ("  0.0407 per configuration; the batch's throughput was 1.11x (1 s) and", CLC_REP, _SW + "cpu_s",
          lambda v: f"{v:.4f}", (0,)),
-        ("the batch's throughput was 1.00x (1 s) and\n  1.45x (2 s) the compiled peer's", CLC_REP,
+        ("the batch's throughput was 1.11x (1 s) and\n  1.62x (2 s) the compiled peer's", CLC_REP,
          _R + "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2, (0, 1)),
-        ("47x and 83x scipy's", CLC_REP, _R + "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}", (0, 1)),
-        ("one `simulate` 1.56x and\n  0.99x the compiled peer", CLC_REP, _R + "single_over_compiled_cpu", _F2, (0, 1)),
-        ("finite differences 1.98x and 2.64x\n  reverse mode", CLC_REP,
+        ("90x and 134x scipy's", CLC_REP, _R + "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}", (0, 1)),
+        ("one `simulate` 1.77x and\n  1.66x the compiled peer", CLC_REP, _R + "single_over_compiled_cpu", _F2, (0, 1)),
+        ("finite differences 1.01x and 1.78x\n  reverse mode", CLC_REP,
          _R + "compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu", _F2, (0, 1)),
     ] for i in horizons
 ]
@@ -1129,6 +1132,16 @@ QUOTES += [
          "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
         ("  the compiled peer's (1 s / 2 s), and 60x / 103x and 63x / 43x scipy's.", CLC_BS_REP,
          "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
+        ("  there the batch's throughput per machine was 1.49x / 1.08x and 1.00x / 1.45x", CLC_BLOG,
+         "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2),
+        ("  there the batch's throughput per machine was 1.49x / 1.08x and 1.00x / 1.45x", CLC_BLOG_REP,
+         "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2),
+        ("  the compiled peer's (1 s / 2 s), 97x / 75x and 47x / 83x scipy's, and the adjoint", CLC_BLOG,
+         "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
+        ("  the compiled peer's (1 s / 2 s), 97x / 75x and 47x / 83x scipy's, and the adjoint", CLC_BLOG_REP,
+         "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
+        ("  4.17x / 3.92x and 5.85x / 3.23x a forward run.", CLC_BLOG, "adjoint_gradient_over_forward_cpu", _F2),
+        ("  4.17x / 3.92x and 5.85x / 3.23x a forward run.", CLC_BLOG_REP, "adjoint_gradient_over_forward_cpu", _F2),
     ] for i in (0, 1)
 ]
 
@@ -1172,6 +1185,8 @@ QUOTES += [
 ]
 
 H2H, H2H_BEFORE, H2H_SINE = "docs/head_to_head.json", "docs/head_to_head_before.json", "docs/head_to_head_sine_only.json"
+H2H_PADDED, H2H_REPEAT = "docs/head_to_head_padded.json", "docs/head_to_head_repeat.json"
+H2H_BL, H2H_BL_REPEAT = "docs/head_to_head_before_log.json", "docs/head_to_head_before_log_repeat.json"
 _HW, _HC = "horizons.{}.peer_over_sweep_wall.{}", "horizons.{}.peer_over_sweep_cpu.median"
 
 
@@ -1188,8 +1203,16 @@ _H2H_ROWS = [
                  "(1.19-1.21) | 0.0154 / 0.0199 |"),
     (H2H_SINE, "| the reference's sine as arithmetic ([`head_to_head_sine_only.json`](head_to_head_sine_only.json)) | 5 "
                "| 1.44 (1.08-1.76) | 1.32 (1.24-1.37) | 0.0181 / 0.0294 |"),
-    (H2H, "| and the stages padded to 16 (the package now, [`head_to_head.json`](head_to_head.json)) | 7 | 1.54 "
-          "(1.45-1.79) | 1.41 (1.07-1.54) | 0.0207 / 0.0311 |"),
+    (H2H_PADDED, "| and the stages padded to 16 ([`head_to_head_padded.json`](head_to_head_padded.json)) | 7 | 1.54 "
+                 "(1.45-1.79) | 1.41 (1.07-1.54) | 0.0207 / 0.0311 |"),
+    (H2H_BL, "| the same package, later ([`head_to_head_before_log.json`](head_to_head_before_log.json)) | 7 | 1.60 "
+             "(1.42-1.84) | 1.45 (1.22-1.52) | 0.0173 / 0.0313 |"),
+    (H2H, "| and the odd powers' logarithm vectorised (the package now, [`head_to_head.json`](head_to_head.json)) | 7 "
+          "| 1.49 (1.25-1.68) | 1.62 (1.41-1.71) | 0.0177 / 0.0251 |"),
+    (H2H_REPEAT, "| the package now, again ([`head_to_head_repeat.json`](head_to_head_repeat.json)) | 7 | 1.58 "
+                 "(1.54-1.70) | 1.48 (1.35-2.11) | 0.0226 / 0.0359 |"),
+    (H2H_BL_REPEAT, "| before the logarithm, again ([`head_to_head_before_log_repeat.json`]"
+                    "(head_to_head_before_log_repeat.json)) | 7 | 1.49 (1.48-1.59) | 1.48 (1.36-1.65) | 0.0232 / 0.0346 |"),
 ]
 QUOTES += [("docs/benchmarks.md", row, kept, _HW.format(h, stat), lambda v: f"{v:.2f}")
            for kept, row in _H2H_ROWS for h in (0, 1) for stat in ("median", "min", "max")]
@@ -1203,34 +1226,53 @@ QUOTES += [("docs/benchmarks.md", text, kept, key, fmt) for text, kept, key, fmt
      "horizons.0.agreement.median_m", _exp1),
     ("configuration over 1 s in the first, 0.0294 and 0.0311 in the others); the", H2H_SINE,
      "horizons.0.per_config_wall_s.peer", lambda v: f"{v:.3g}"),
-    ("configuration over 1 s in the first, 0.0294 and 0.0311 in the others); the", H2H,
+    ("configuration over 1 s in the first, 0.0294 and 0.0311 in the others); the", H2H_PADDED,
      "horizons.0.per_config_wall_s.peer", lambda v: f"{v:.3g}"),
-    ("- The machine was slower in the later runs (the peer 0.0199 wall s per", H2H_BEFORE,
+    ("- The machine was slower in the second and third runs (the peer 0.0199 wall s per", H2H_BEFORE,
      "horizons.0.per_config_wall_s.peer", lambda v: f"{v:.3g}"),
-    ("within 7 %; in the later two, single rounds strayed (1.08 and 1.07), which the", H2H_SINE,
+    ("within 7 %; in the second and third, single rounds strayed (1.08 and 1.07), which the", H2H_SINE,
      _HW.format(0, "min"), lambda v: f"{v:.2f}"),
-    ("within 7 %; in the later two, single rounds strayed (1.08 and 1.07), which the", H2H,
+    ("within 7 %; in the second and third, single rounds strayed (1.08 and 1.07), which the", H2H_PADDED,
      _HW.format(1, "min"), lambda v: f"{v:.2f}"),
-    ("- Per machine the sweep's throughput is now 1.54x the compiled peer's over 1 s", H2H,
+    ("  package gave 1.60 and 1.49 over 1 s. Pooled over both runs of each (14 rounds),", H2H_BL,
      _HW.format(0, "median"), lambda v: f"{v:.2f}"),
-    ("and 1.41x over 2 s (1.28x and 1.19x before). The CPU-second ratios of the same", H2H,
-     _HW.format(1, "median"), lambda v: f"{v:.2f}"),
-    ("and 1.41x over 2 s (1.28x and 1.19x before). The CPU-second ratios of the same", H2H_BEFORE,
+    ("  package gave 1.60 and 1.49 over 1 s. Pooled over both runs of each (14 rounds),", H2H_BL_REPEAT,
      _HW.format(0, "median"), lambda v: f"{v:.2f}"),
-    ("and 1.41x over 2 s (1.28x and 1.19x before). The CPU-second ratios of the same", H2H_BEFORE,
-     _HW.format(1, "median"), lambda v: f"{v:.2f}"),
-    ("rounds (the sweep's process time against the workers' summed) are 1.56x and", H2H, _HC.format(0),
-     lambda v: f"{v:.2f}"),
-    ("  1.40x.", H2H, _HC.format(1), lambda v: f"{v:.2f}"),
-    ("machine's load (all three from a working tree on commit\n`9b04a3e`", H2H, "machine.git_head",
+    ("  over 2 s (1.28x and 1.19x in the first run).", H2H_BEFORE, _HW.format(0, "median"), lambda v: f"{v:.2f}"),
+    ("  over 2 s (1.28x and 1.19x in the first run).", H2H_BEFORE, _HW.format(1, "median"), lambda v: f"{v:.2f}"),
+    ("machine's load. The first three are from a working tree on commit\n`9b04a3e`", H2H_PADDED, "machine.git_head",
      lambda v: v[:7]),
-    ("machine's load (all three from a working tree on commit\n`9b04a3e`", H2H_BEFORE, "machine.git_head",
+    ("machine's load. The first three are from a working tree on commit\n`9b04a3e`", H2H_BEFORE, "machine.git_head",
      lambda v: v[:7]),
-    ("machine's load (all three from a working tree on commit\n`9b04a3e`", H2H_SINE, "machine.git_head",
+    ("machine's load. The first three are from a working tree on commit\n`9b04a3e`", H2H_SINE, "machine.git_head",
      lambda v: v[:7]),
+    ("last four from one later session, of commit `68df66b`", H2H_BL, "machine.git_head", lambda v: v[:7]),
+    ("last four from one later session, of commit `68df66b`", H2H_BL_REPEAT, "machine.git_head", lambda v: v[:7]),
     ("configuration 7 464 to 7 471 over 1 s, median).", H2H_SINE, "horizons.0.sweep_steps_median", _spaced),
-    ("configuration 7 464 to 7 471 over 1 s, median).", H2H, "horizons.0.sweep_steps_median", _spaced),
+    ("configuration 7 464 to 7 471 over 1 s, median).", H2H_PADDED, "horizons.0.sweep_steps_median", _spaced),
+    ("steps per configuration 7 465 against 7 471 over 1 s, median).", H2H, "horizons.0.sweep_steps_median", _spaced),
+    ("steps per configuration 7 465 against 7 471 over 1 s, median).", H2H_BL, "horizons.0.sweep_steps_median",
+     _spaced),
 ]]
+
+
+def _pooled_ratio(files, horizon, kind):
+    rounds = [r for f in files for r in json.loads((ROOT / f).read_text())["horizons"][horizon]["rounds"]]
+    return float(statistics.median([r[f"peer_{kind}_s"] / r[f"sweep_{kind}_s"] for r in rounds]))
+
+
+@pytest.mark.parametrize("files, horizon, kind, text", [
+    ((H2H_BL, H2H_BL_REPEAT), 0, "wall", "the median ratio over 1 s is 1.52 before the logarithm"),
+    ((H2H, H2H_REPEAT), 0, "wall", "the median ratio over 1 s is 1.52 before the logarithm and 1.58 now"),
+    ((H2H_BL, H2H_BL_REPEAT), 1, "wall", "1.47 before and 1.61 now (CPU"),
+    ((H2H, H2H_REPEAT), 1, "wall", "1.47 before and 1.61 now (CPU"),
+    ((H2H_BL, H2H_BL_REPEAT), 1, "cpu", "(CPU seconds: 1.46 and 1.56 over 2 s)"),
+    ((H2H, H2H_REPEAT), 1, "cpu", "(CPU seconds: 1.46 and 1.56 over 2 s)"),
+])
+def test_pooled_head_to_head_ratios_are_the_files(files, horizon, kind, text):
+    doc = (ROOT / "docs/benchmarks.md").read_text()
+    assert text in " ".join(doc.split()), text
+    assert f"{_pooled_ratio(files, horizon, kind):.2f}" in text
 
 
 def _value(kept: str, key):

@@ -307,7 +307,7 @@ def _interval_system(plant, controller, reference, is_digital, scaled):
 
         def zfield(t, z, args):
             plant_, _, _, u_held, _, S = args
-            return plant_.dynamics(t, z * S, u_held) / S
+            return plant_.dynamics(t, z * S, u_held) * (1.0 / S)  # one reciprocal per solve, as the loop's field
 
         return traced_once(zfield), (lambda y: y / S_p), (lambda z: (z * S_p, None)), S_p
     pack = packing(plant, controller, reference, scaled)
@@ -315,7 +315,7 @@ def _interval_system(plant, controller, reference, is_digital, scaled):
     def zfield(t, z, args):
         S = args[-1]
         dy = _interval_field(t, pack.unravel(z * S), args[:-1])
-        return ravel_pytree(dy)[0] / S
+        return ravel_pytree(dy)[0] * (1.0 / S)
 
     return traced_once(zfield), pack.scale, pack.unscale, pack.S
 
