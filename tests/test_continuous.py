@@ -97,9 +97,9 @@ def test_bad_solver():
         ej.Solver("tsit5", rtol=1e-6)
 
 
-# A second, independent tight reference: Dopri8 at 1e-12 on the scaled states (it agrees
-# with REFERENCE_SOLVER to about 1e-11 m where both finish; on the order-4 valve plant
-# REFERENCE_SOLVER needs more than its 4e6-step budget for 2 s).
+# A second, independent tight reference: Dopri8 at 1e-12 on the scaled states (another
+# method, another state scaling; on the order-4 valve plant REFERENCE_SOLVER needs more
+# than its 4e6-step budget for 2 s).
 TIGHT_SCALED = ej.Options(solver=ej.SCALED_REFERENCE_SOLVER)
 
 
