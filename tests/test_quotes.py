@@ -1205,8 +1205,8 @@ _H2H_ROWS = [
                "| 1.44 (1.08-1.76) | 1.32 (1.24-1.37) | 0.0181 / 0.0294 |"),
     (H2H_PADDED, "| and the stages padded to 16 ([`head_to_head_padded.json`](head_to_head_padded.json)) | 7 | 1.54 "
                  "(1.45-1.79) | 1.41 (1.07-1.54) | 0.0207 / 0.0311 |"),
-    (H2H_BL, "| the same package, later ([`head_to_head_before_log.json`](head_to_head_before_log.json)) | 7 | 1.60 "
-             "(1.42-1.84) | 1.45 (1.22-1.52) | 0.0173 / 0.0313 |"),
+    (H2H_BL, "| before the logarithm, at `68df66b` ([`head_to_head_before_log.json`](head_to_head_before_log.json)) "
+             "| 7 | 1.60 (1.42-1.84) | 1.45 (1.22-1.52) | 0.0173 / 0.0313 |"),
     (H2H, "| and the odd powers' logarithm vectorised (the package now, [`head_to_head.json`](head_to_head.json)) | 7 "
           "| 1.49 (1.25-1.68) | 1.62 (1.41-1.71) | 0.0177 / 0.0251 |"),
     (H2H_REPEAT, "| the package now, again ([`head_to_head_repeat.json`](head_to_head_repeat.json)) | 7 | 1.58 "
