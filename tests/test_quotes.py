@@ -1122,27 +1122,20 @@ QUOTES += [
          _R + "compiled_fd_gradient_over_ehsjax_reverse_gradient_cpu", _F2, (0, 1)),
     ] for i in horizons
 ]
+# the earlier pairs of runs, each sentence quoting both runs of its pair over both horizons
+_BS, _BLOG = (CLC_BS, CLC_BS_REP), (CLC_BLOG, CLC_BLOG_REP)
 QUOTES += [
-    ("docs/benchmarks.md", text, kept, _R.format(i) + key, fmt) for text, kept, key, fmt in [
-        ("  there the batch's throughput per machine was 1.28x / 1.54x and 1.08x / 1.06x", CLC_BS,
+    ("docs/benchmarks.md", text, kept, _R.format(i) + key, fmt) for text, pair, key, fmt in [
+        ("  there the batch's throughput per machine was 1.28x / 1.54x and 1.08x / 1.06x", _BS,
          "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2),
-        ("  there the batch's throughput per machine was 1.28x / 1.54x and 1.08x / 1.06x", CLC_BS_REP,
+        ("  the compiled peer's (1 s / 2 s), and 60x / 103x and 63x / 43x scipy's.", _BS,
+         "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
+        ("  there the batch's throughput per machine was 1.49x / 1.08x and 1.00x / 1.45x", _BLOG,
          "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2),
-        ("  the compiled peer's (1 s / 2 s), and 60x / 103x and 63x / 43x scipy's.", CLC_BS,
+        ("  the compiled peer's (1 s / 2 s), 97x / 75x and 47x / 83x scipy's, and the adjoint", _BLOG,
          "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
-        ("  the compiled peer's (1 s / 2 s), and 60x / 103x and 63x / 43x scipy's.", CLC_BS_REP,
-         "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
-        ("  there the batch's throughput per machine was 1.49x / 1.08x and 1.00x / 1.45x", CLC_BLOG,
-         "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2),
-        ("  there the batch's throughput per machine was 1.49x / 1.08x and 1.00x / 1.45x", CLC_BLOG_REP,
-         "batched_throughput_per_machine_over_compiled_one_process_per_core", _F2),
-        ("  the compiled peer's (1 s / 2 s), 97x / 75x and 47x / 83x scipy's, and the adjoint", CLC_BLOG,
-         "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
-        ("  the compiled peer's (1 s / 2 s), 97x / 75x and 47x / 83x scipy's, and the adjoint", CLC_BLOG_REP,
-         "scipy_over_batched_per_config_cpu", lambda v: f"{v:.0f}"),
-        ("  4.17x / 3.92x and 5.85x / 3.23x a forward run.", CLC_BLOG, "adjoint_gradient_over_forward_cpu", _F2),
-        ("  4.17x / 3.92x and 5.85x / 3.23x a forward run.", CLC_BLOG_REP, "adjoint_gradient_over_forward_cpu", _F2),
-    ] for i in (0, 1)
+        ("  4.17x / 3.92x and 5.85x / 3.23x a forward run.", _BLOG, "adjoint_gradient_over_forward_cpu", _F2),
+    ] for kept in pair for i in (0, 1)
 ]
 
 
