@@ -82,6 +82,7 @@ def _vector_log_jvp(primals, tangents):
 
 # A named call in the jaxpr (XLA inlines it), which the C generator writes as `log`.
 vector_log = jax.jit(_vector_log)
+VECTOR_LOG_CALL = _vector_log.__name__  # the call's name in a jaxpr
 
 
 def signed_sqrt(dp, dp_lam):

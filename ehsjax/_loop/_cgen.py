@@ -28,6 +28,8 @@ import jax.numpy as jnp
 import numpy as np
 from jax.extend import core as jcore
 
+from .._core._math import VECTOR_LOG_CALL
+
 FLOAT, INT, BOOL = "double", "int64_t", "int"
 
 _STRUCTURAL = {
@@ -211,7 +213,7 @@ class _Gen:
     def eqn(self, eqn, ins):
         name = eqn.primitive.name
         out_avals = [v.aval for v in eqn.outvars]
-        if name in ("jit", "pjit") and eqn.params.get("name") == "_vector_log":
+        if name in ("jit", "pjit") and eqn.params.get("name") == VECTOR_LOG_CALL:
             # ehsjax's vectorised logarithm (bit operations in the jaxpr) is C's `log`
             return [self.elementwise("log", {}, [x for x, _ in ins], [d for _, d in ins], out_avals[0])]
         if name in _CALLS:
